@@ -1,0 +1,15 @@
+"""What became of each droplet. Every droplet gets exactly one of these codes."""
+
+LANDED = 0  #: reached the bed (y = 0) within its time limit
+NOT_LANDED = 1  #: still in the air when the run ended
+LEFT_DOMAIN = 2  #: went farther from the origin than numerics.domain_radius
+FAILED = 3  #: could not be integrated (non-finite state, step size underflow, too many steps)
+RELEASED_BELOW_BED = 4  #: the dispenser was at y <= 0 when it released the droplet
+
+NAMES = {
+    LANDED: "landed",
+    NOT_LANDED: "not landed in time",
+    LEFT_DOMAIN: "left the domain",
+    FAILED: "integration failed",
+    RELEASED_BELOW_BED: "released below the bed",
+}
