@@ -1,0 +1,95 @@
+"""An animation of the print: the arm, the droplets in flight and on the bed.
+
+MP4 goes through the ffmpeg that ``imageio-ffmpeg`` ships (pip-installable); GIF through
+Pillow. With two results (with and without the charged bed) the panels stand side by side.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from robotprint import atomic
+from robotprint.kinematics import arm_joints
+
+if TYPE_CHECKING:  # pragma: no cover
+    from robotprint.forward import Result
+
+
+def frame_times(result: Result, frames: int) -> np.ndarray:
+    """Evenly spaced frame times from 0 to the end of the run, s."""
+    return np.linspace(0.0, result.scenario.end_time(), frames)
+
+
+def animate(results: list[Result], path: str | Path, frames: int = 90, fps: int = 15,
+            titles: list[str] | None = None, progress: bool = True) -> Path:
+    """Write an animation of one or more results (which must have trajectories).
+
+    Parameters
+    ----------
+    results : list of Result
+        Recorded with ``record_interval > 0``; drawn side by side.
+    path : path-like
+        ``.mp4`` or ``.gif``.
+    frames, fps : int
+    titles : list of str, optional
+    progress : bool
+        Show a progress bar over frames.
+    """
+    import imageio.v2 as imageio
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from tqdm import tqdm
+
+    path = Path(path)
+    titles = titles or [r.scenario.name for r in results]
+    scenario = results[0].scenario
+    theta_lo = min(scenario.bed.temperature, scenario.air.temperature)
+    theta_hi = scenario.droplet.initial_temperature
+    everything = np.concatenate([r.release_position for r in results]
+                                + [r.landing_position[r.landed] for r in results])
+    lo, hi = everything.min(0), everything.max(0)
+    half = scenario.bed.size / 2
+    lo = np.minimum(lo, [-half, 0, -half])
+    hi = np.maximum(hi, [half, 0, half])
+    fig = plt.figure(figsize=(5.5 * len(results), 5), dpi=80)
+    axes = [fig.add_subplot(1, len(results), i + 1, projection="3d") for i in range(len(results))]
+    suffix = path.suffix.lower()
+    with atomic.atomic_path(path) as tmp:
+        kwargs = {"fps": fps} if suffix == ".mp4" else {"duration": 1.0 / fps, "loop": 0}
+        writer = imageio.get_writer(tmp, format="FFMPEG" if suffix == ".mp4" else "GIF",
+                                    **kwargs)
+        try:
+            times = frame_times(results[0], frames)
+            for t in tqdm(times, desc=f"animating {path.name}", unit="frame",
+                          disable=not progress):
+                for ax, res, title in zip(axes, results, titles, strict=True):
+                    ax.cla()
+                    present, pos = res.positions_at(float(t))
+                    _, theta = res.temperatures_at(float(t))
+                    ax.scatter(pos[present, 0], pos[present, 2], pos[present, 1], s=4,
+                               c=theta[present], cmap="coolwarm", vmin=theta_lo, vmax=theta_hi)
+                    arm = arm_joints(res.scenario.arm, min(float(t), res.scenario.numerics.duration))
+                    ax.plot(arm[:, 0], arm[:, 2], arm[:, 1], "o-", color="0.3", lw=3)
+                    pix = res.scenario.pixel_positions()[res.scenario.pixel_charges() != 0]
+                    ax.scatter(pix[:, 0], pix[:, 2], pix[:, 1], marker="D", s=8, c="m")
+                    ax.set_xlim(lo[0], hi[0])
+                    ax.set_ylim(lo[2], hi[2])
+                    ax.set_zlim(0, hi[1])
+                    ax.set_xlabel("x [m]")
+                    ax.set_ylabel("z [m]")
+                    ax.set_zlabel("y [m]")
+                    ax.set_title(f"{title}  t = {t:.2f} s", fontsize=9)
+                fig.canvas.draw()
+                image = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+                if suffix == ".mp4":  # the H.264 encoder wants even sizes
+                    image = image[: image.shape[0] // 2 * 2, : image.shape[1] // 2 * 2]
+                writer.append_data(image)
+        finally:
+            writer.close()
+            plt.close(fig)
+    return path

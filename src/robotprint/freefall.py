@@ -1,0 +1,108 @@
+"""Closed-form landing under gravity alone (Part 2 item 1; derivation in docs/freefall.md).
+
+A droplet released at r0 with velocity v0 under constant g (g_y < 0) reaches y = 0 at
+
+    t* = (-v0_y - sqrt(v0_y^2 - 2 g_y y0)) / g_y      (the positive root)
+
+and lands at ``r0 + v0 t* + g t*^2 / 2`` (with y set to 0 exactly). Vectorised over
+droplets and over a whole population of designs; :func:`freefall_costs` is the compiled
+version that goes straight to the cost of each design.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+
+from robotprint.errors import InputError
+
+
+def _gravity(scenario: Any) -> np.ndarray:
+    g = np.asarray(scenario.fields.gravity, dtype=float)
+    if not g[1] < 0:
+        raise InputError("fields.gravity: free fall needs a downward g_y < 0")
+    return g
+
+
+def landing_from_release(position: np.ndarray, velocity: np.ndarray,
+                         gravity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Landing points (..., 3) m and flight times (...,) s from release states (..., 3)."""
+    g = np.asarray(gravity, dtype=float)
+    y0, vy = position[..., 1], velocity[..., 1]
+    t = (-vy - np.sqrt(vy * vy - 2.0 * g[1] * y0)) / g[1]
+    landing = position + velocity * t[..., None] + 0.5 * g * (t * t)[..., None]
+    landing[..., 1] = 0.0
+    return landing, t
+
+
+def freefall_landing(scenario: Any, rates: np.ndarray | None = None,
+                     extrusion: np.ndarray | None = None) -> np.ndarray:
+    """Landing points of every droplet of a scenario under gravity alone.
+
+    Parameters
+    ----------
+    scenario : robotprint.Scenario
+    rates : (..., 3) rad/s, optional
+        Arm rates for a population (leading axes broadcast); default the scenario's.
+    extrusion : (..., 3) m/s, optional
+        Extrusion velocities, broadcast against ``rates``.
+
+    Returns
+    -------
+    (..., N, 3) m, in release order
+    """
+    from robotprint.kinematics import dispenser_state
+
+    times = scenario.release_times()
+    position, velocity = dispenser_state(scenario.arm, times, rates)
+    dv = np.asarray(scenario.extrusion.velocity if extrusion is None else extrusion, float)
+    landing, _ = landing_from_release(position, velocity + dv[..., None, :], _gravity(scenario))
+    return landing
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def freefall_costs(base, lengths, angles, rates, extrusion, gravity, times, target, out_costs):
+    """Cost Pi of many designs under free fall, without storing their patterns.
+
+    Parameters
+    ----------
+    base, lengths, angles, rates, extrusion : (n, 3)
+        Per design: arm base (m), link lengths (m), initial angles (rad), rates (rad/s),
+        extrusion velocity (m/s).
+    gravity : (3,) m/s^2, g_y < 0
+    times : (N,) s, release times
+    target : (N, 3) m
+    out_costs : (n,) written: sum_i |target_i - landing_i| / sum_i |target_i|
+    """
+    n_designs = rates.shape[0]
+    n_drops = times.shape[0]
+    denominator = 0.0
+    for i in range(n_drops):
+        denominator += np.sqrt(target[i, 0] ** 2 + target[i, 1] ** 2 + target[i, 2] ** 2)
+    gx, gy, gz = gravity[0], gravity[1], gravity[2]
+    for d in prange(n_designs):
+        l1, l2, l3 = lengths[d, 0], lengths[d, 1], lengths[d, 2]
+        w1, w2, w3 = rates[d, 0], rates[d, 1], rates[d, 2]
+        total = 0.0
+        for i in range(n_drops):
+            t = times[i]
+            th1 = angles[d, 0] + w1 * t
+            th2 = angles[d, 1] + w2 * t
+            th3 = angles[d, 2] + w3 * t
+            c1, s1 = np.cos(th1), np.sin(th1)
+            c2, s2 = np.cos(th2), np.sin(th2)
+            c3, s3 = np.cos(th3), np.sin(th3)
+            x0 = base[d, 0] + l1 * c1 + l2 * c2 + l3 * s3
+            y0 = base[d, 1] + l1 * s1 + l2 * s2
+            z0 = base[d, 2] + l3 * c3
+            vx = -l1 * w1 * s1 - l2 * w2 * s2 + l3 * w3 * c3 + extrusion[d, 0]
+            vy = l1 * w1 * c1 + l2 * w2 * c2 + extrusion[d, 1]
+            vz = -l3 * w3 * s3 + extrusion[d, 2]
+            tf = (-vy - np.sqrt(vy * vy - 2.0 * gy * y0)) / gy
+            dx = target[i, 0] - (x0 + vx * tf + 0.5 * gx * tf * tf)
+            dy = target[i, 1]
+            dz = target[i, 2] - (z0 + vz * tf + 0.5 * gz * tf * tf)
+            total += np.sqrt(dx * dx + dy * dy + dz * dz)
+        out_costs[d] = total / denominator
