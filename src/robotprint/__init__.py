@@ -33,21 +33,28 @@ _LAZY = {
 
 __all__ = [
     "InputError",
+    "Result",
     "RobotprintError",
     "Scenario",
+    "cost",
+    "freefall_landing",
+    "load_design",
     "load_scenario",
+    "load_target",
+    "optimize",
     "preset_names",
-    *_LAZY,
+    "register_force",
+    "simulate",
 ]
 
 if TYPE_CHECKING:  # pragma: no cover
     from robotprint.design.cost import cost
     from robotprint.design.optimize import optimize
     from robotprint.design.space import load_design
+    from robotprint.forward import Result, simulate
     from robotprint.freefall import freefall_landing
     from robotprint.io import load_target
     from robotprint.physics.registry import register_force
-    from robotprint.forward import Result, simulate
 
 
 def __getattr__(name: str) -> Any:

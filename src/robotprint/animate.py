@@ -73,7 +73,8 @@ def animate(results: list[Result], path: str | Path, frames: int = 90, fps: int 
                     _, theta = res.temperatures_at(float(t))
                     ax.scatter(pos[present, 0], pos[present, 2], pos[present, 1], s=4,
                                c=theta[present], cmap="coolwarm", vmin=theta_lo, vmax=theta_hi)
-                    arm = arm_joints(res.scenario.arm, min(float(t), res.scenario.numerics.duration))
+                    arm_time = min(float(t), res.scenario.numerics.duration)
+                    arm = arm_joints(res.scenario.arm, arm_time)
                     ax.plot(arm[:, 0], arm[:, 2], arm[:, 1], "o-", color="0.3", lw=3)
                     pix = res.scenario.pixel_positions()[res.scenario.pixel_charges() != 0]
                     ax.scatter(pix[:, 0], pix[:, 2], pix[:, 1], marker="D", s=8, c="m")

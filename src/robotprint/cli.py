@@ -48,7 +48,8 @@ def simulate(
     out: Annotated[Path, typer.Option("--out", help="folder for the results")],
     overrides: SetOption = None,
     scheme: Annotated[str | None, typer.Option(help="dopri5 | rk4 | seed")] = None,
-    no_field: Annotated[bool, typer.Option("--no-field", help="switch the pixel field off")] = False,
+    no_field: Annotated[bool, typer.Option(
+        "--no-field", help="switch the pixel field off")] = False,
     figures: Annotated[bool, typer.Option(help="write the pattern and tool-path figures")] = True,
     compare: Annotated[bool, typer.Option(help="also run without the field; side-by-side")] = True,
     animation: Annotated[str | None, typer.Option(
@@ -108,9 +109,11 @@ def simulate(
 @app.command()
 def target(
     scenario: Annotated[str, typer.Argument(help="a preset name or a scenario TOML file")],
-    out: Annotated[Path, typer.Option("--out", help="target file: .mat (course format), .npz, .csv")],
+    out: Annotated[Path, typer.Option(
+        "--out", help="target file: .mat (course format), .npz, .csv")],
     overrides: SetOption = None,
-    model: Annotated[str, typer.Option(help="freefall (closed form) | full (time-stepped)")] = "full",
+    model: Annotated[str, typer.Option(
+        help="freefall (closed form) | full (time-stepped)")] = "full",
 ) -> None:
     """Write a target pattern from a known design (the landing points in release order)."""
     from robotprint.scenario import load_scenario

@@ -128,7 +128,7 @@ class Result:
         """Temperature of each droplet at time ``t`` (s): (present (N,), theta (N,) K)."""
         from robotprint.physics.thermal import bed_contact, bed_temperature
 
-        present, states = self._states_at(t, need_samples=False)
+        present, states = self._states_at(t)
         theta = states[:, 6].copy()
         on_bed = self.landed & (self.landing_time <= t)
         elapsed = t - self.landing_time[on_bed]
@@ -136,21 +136,20 @@ class Result:
                                         self.landing_temperature[on_bed], elapsed)
         return present, theta
 
-    def _states_at(self, t: float, need_samples: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def _states_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         present = self.release_time <= t
         tau = t - self.release_time
         final = np.column_stack(
             [self.landing_position, self.landing_velocity, self.landing_temperature]
         )
         states = final.copy()
-        flying = present & (tau < self.flight_time)
+        # a droplet whose last state is at or after t (to round-off) is in flight at t
+        flying = present & (tau < self.flight_time * (1 - 1e-12))
         if flying.any():
             if self.samples is None or self.sample_count is None:
-                if need_samples:
-                    raise InputError(
-                        "result: positions in flight need a run with record_interval > 0"
-                    )
-                states[flying] = np.nan
+                raise InputError(
+                    "result: states in flight need a run with record_interval > 0"
+                )
             else:
                 idx = np.flatnonzero(flying)
                 s = tau[idx] / self.record_interval

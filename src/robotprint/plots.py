@@ -109,7 +109,8 @@ def comparison(with_field: Result, without_field: Result) -> Figure:
                              strict=True):
         s = res.summary()
         pattern(res, ax=ax, title=f"{name} the charged bed: {100 * s['on_bed_fraction']:.0f}% "
-                f"on the bed\nspread {s['spread']:.3f} m, mean flight time {s['mean_flight_time']:.3f} s")
+                f"on the bed\nspread {s['spread']:.3f} m, "
+                f"mean flight time {s['mean_flight_time']:.3f} s")
     fig.tight_layout()
     return fig
 

@@ -477,3 +477,18 @@ def _split_key(key: str) -> list[str | int]:
             tokens.append(int(index))
             rest = rest.removeprefix("[")
     return tokens
+
+
+def field_reference() -> str:
+    """Markdown table of every scenario field with its default and description (units)."""
+    lines = ["| field | default | meaning (unit) |", "|---|---|---|"]
+    defaults = Scenario().to_dict()
+    for section, model in Scenario.model_fields.items():
+        sub = model.annotation
+        if not (isinstance(sub, type) and issubclass(sub, _Section)):
+            lines.append(f"| `{section}` | `{defaults.get(section)!r}` | {model.description} |")
+            continue
+        for key, info in sub.model_fields.items():
+            default = defaults.get(section, {}).get(key)
+            lines.append(f"| `{section}.{key}` | `{default!r}` | {info.description} |")
+    return "\n".join(lines) + "\n"

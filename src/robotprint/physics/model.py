@@ -16,39 +16,36 @@ import numpy as np
 
 from robotprint.materials import droplet_properties
 from robotprint.physics.coulomb import EPSILON_0
-from robotprint.physics.registry import BUILTIN
 from robotprint.physics.layout import (
-    GX,
-    GY,
-    GZ,
-    Q_OVER_M,
-    ELECTRIC,
-    DRAG_LAW,
-    RHO_AIR,
-    MU_AIR,
-    VFX,
-    VFY,
-    VFZ,
-    RADIUS,
     AREA_OVER_MASS,
-    LORENTZ_Q_OVER_M,
     BX,
-    BY,
     BZ,
-    GRAD_B,
-    MAG_OVER_M,
     CONVECTION,
+    DOMAIN_R2,
+    DRAG_HEAT,
+    DRAG_LAW,
+    ELECTRIC,
+    GRAD_B,
+    GX,
+    GZ,
     H_FIXED,
     K_AIR,
+    LORENTZ_Q_OVER_M,
+    MAG_OVER_M,
+    MU_AIR,
     PRANDTL,
-    SURFACE_OVER_MC,
+    Q_OVER_M,
     RADIATION,
-    THETA_AMB,
-    DRAG_HEAT,
-    SOFTENING2,
-    DOMAIN_R2,
+    RADIUS,
+    RHO_AIR,
     SIZE,
+    SOFTENING2,
+    SURFACE_OVER_MC,
+    THETA_AMB,
+    VFX,
+    VFZ,
 )
+from robotprint.physics.registry import BUILTIN
 from robotprint.physics.thermal import STEFAN_BOLTZMANN
 
 
