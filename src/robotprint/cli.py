@@ -146,6 +146,56 @@ def target(
 
 
 @app.command()
+def optimize(
+    design: Annotated[str, typer.Argument(help="a design preset (part2, section2.2) or TOML file")],
+    target: Annotated[Path, typer.Option(help="target pattern: .mat with ri, .npz, .csv")],
+    out: Annotated[Path, typer.Option("--out", help="folder for the results")],
+    seed: Annotated[int, typer.Option(help="random seed; same seed, same result")] = 0,
+    resume: Annotated[bool, typer.Option(help="continue from OUT/checkpoint.json")] = False,
+    population: Annotated[int | None, typer.Option(help="strings per generation S")] = None,
+    parents: Annotated[int | None, typer.Option(help="parents kept P")] = None,
+    generations: Annotated[int | None, typer.Option(help="at most G generations")] = None,
+    tol: Annotated[float | None, typer.Option(help="stop below this cost")] = None,
+    refine: Annotated[bool | None, typer.Option(
+        "--refine/--no-refine", help="refine the best designs by least squares")] = None,
+    optimizer: Annotated[str, typer.Option(help="ga | cma | de")] = "ga",
+    overrides: SetOption = None,
+) -> None:
+    """Inverse design: find the parameters that print a target pattern."""
+    from robotprint.design.space import load_design
+    from robotprint.io import load_target
+
+    try:
+        loaded = load_design(design, overrides or [])
+        settings = {"population": population, "parents": parents,
+                    "generations": generations, "tolerance": tol}
+        if parents is not None and loaded.spec.ga.children is not None:
+            settings["children"] = parents
+        loaded = loaded.with_settings(ga=settings, refine={"enabled": refine})
+        points = load_target(target, loaded.scenario.release_times().size)
+        if optimizer not in ("ga", "cma", "de"):
+            raise InputError(f"--optimizer: '{optimizer}' is not ga | cma | de")
+        if out.exists() and not out.is_dir():
+            raise InputError(f"--out: '{out}' exists and is not a folder")
+    except InputError as exc:
+        _fail(str(exc))
+        return
+    from robotprint.design.optimize import optimize as run
+
+    try:
+        result = run(loaded, points, seed=seed, out=out, resume=resume, optimizer=optimizer,
+                     progress=True)
+    except InputError as exc:
+        _fail(str(exc))
+        return
+    values = ", ".join(f"{k} = {v:.10g}" for k, v in result.design.items())
+    typer.echo(f"best: {values}")
+    typer.echo(f"cost Pi = {result.cost:.3e} "
+               f"(before refinement {result.cost_before_refinement:.3e}); "
+               f"{result.evaluations} evaluations; wrote {out}/")
+
+
+@app.command()
 def presets() -> None:
     """List the scenario and design presets."""
     from robotprint.scenario import design_names, preset_names

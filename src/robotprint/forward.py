@@ -288,15 +288,33 @@ def integrate(
     """
     from robotprint.physics.registry import is_compiled
 
-    num = scenario.numerics
     if not is_compiled(scenario.physics):
         return _integrate_reference(scenario, initial, time_limit, field, record_interval)
-    import numba
-
-    from robotprint.integrate import SCHEMES
     from robotprint.physics.model import pack
 
     params, pixels = pack(scenario, field_on=field)
+    return run_kernel(scenario, initial, time_limit, params, pixels, record_interval, threads)
+
+
+def run_kernel(
+    scenario: Scenario,
+    initial: np.ndarray,
+    time_limit: np.ndarray,
+    params: np.ndarray,
+    pixels: np.ndarray,
+    record_interval: float = 0.0,
+    threads: int | None = None,
+) -> dict[str, np.ndarray]:
+    """Run the compiled kernel of ``numerics.scheme`` on packed model arrays.
+
+    ``params`` and ``pixels`` come from :func:`robotprint.physics.model.pack` (possibly
+    adjusted, e.g. a scaled pixel charge). Returns the dict of :func:`integrate`.
+    """
+    import numba
+
+    from robotprint.integrate import SCHEMES
+
+    num = scenario.numerics
     n = initial.shape[0]
     capacity = 0
     if record_interval > 0:

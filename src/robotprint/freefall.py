@@ -62,8 +62,15 @@ def freefall_landing(scenario: Any, rates: np.ndarray | None = None,
     return landing
 
 
+#: Release steps between exact evaluations of the link angles in :func:`freefall_costs`;
+#: in between, (cos, sin) advance by an exact rotation, so the angles are accurate to a
+#: few ulps times this number.
+ANGLE_BLOCK = 32
+
+
 @njit(cache=True, error_model="numpy", parallel=True)
-def freefall_costs(base, lengths, angles, rates, extrusion, gravity, times, target, out_costs):
+def freefall_costs(base, lengths, angles, rates, extrusion, gravity, first_time, time_step,
+                   target, out_costs):
     """Cost Pi of many designs under free fall, without storing their patterns.
 
     Parameters
@@ -72,12 +79,13 @@ def freefall_costs(base, lengths, angles, rates, extrusion, gravity, times, targ
         Per design: arm base (m), link lengths (m), initial angles (rad), rates (rad/s),
         extrusion velocity (m/s).
     gravity : (3,) m/s^2, g_y < 0
-    times : (N,) s, release times
+    first_time, time_step : float
+        Release times are ``first_time + i * time_step``, s (i = 0..N-1).
     target : (N, 3) m
     out_costs : (n,) written: sum_i |target_i - landing_i| / sum_i |target_i|
     """
     n_designs = rates.shape[0]
-    n_drops = times.shape[0]
+    n_drops = target.shape[0]
     denominator = 0.0
     for i in range(n_drops):
         denominator += np.sqrt(target[i, 0] ** 2 + target[i, 1] ** 2 + target[i, 2] ** 2)
@@ -85,15 +93,21 @@ def freefall_costs(base, lengths, angles, rates, extrusion, gravity, times, targ
     for d in prange(n_designs):
         l1, l2, l3 = lengths[d, 0], lengths[d, 1], lengths[d, 2]
         w1, w2, w3 = rates[d, 0], rates[d, 1], rates[d, 2]
+        dc1, ds1 = np.cos(w1 * time_step), np.sin(w1 * time_step)
+        dc2, ds2 = np.cos(w2 * time_step), np.sin(w2 * time_step)
+        dc3, ds3 = np.cos(w3 * time_step), np.sin(w3 * time_step)
         total = 0.0
+        c1 = s1 = c2 = s2 = c3 = s3 = 0.0
         for i in range(n_drops):
-            t = times[i]
-            th1 = angles[d, 0] + w1 * t
-            th2 = angles[d, 1] + w2 * t
-            th3 = angles[d, 2] + w3 * t
-            c1, s1 = np.cos(th1), np.sin(th1)
-            c2, s2 = np.cos(th2), np.sin(th2)
-            c3, s3 = np.cos(th3), np.sin(th3)
+            if i % ANGLE_BLOCK == 0:
+                t = first_time + i * time_step
+                c1, s1 = np.cos(angles[d, 0] + w1 * t), np.sin(angles[d, 0] + w1 * t)
+                c2, s2 = np.cos(angles[d, 1] + w2 * t), np.sin(angles[d, 1] + w2 * t)
+                c3, s3 = np.cos(angles[d, 2] + w3 * t), np.sin(angles[d, 2] + w3 * t)
+            else:
+                c1, s1 = c1 * dc1 - s1 * ds1, s1 * dc1 + c1 * ds1
+                c2, s2 = c2 * dc2 - s2 * ds2, s2 * dc2 + c2 * ds2
+                c3, s3 = c3 * dc3 - s3 * ds3, s3 * dc3 + c3 * ds3
             x0 = base[d, 0] + l1 * c1 + l2 * c2 + l3 * s3
             y0 = base[d, 1] + l1 * s1 + l2 * s2
             z0 = base[d, 2] + l3 * c3

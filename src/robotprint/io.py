@@ -126,7 +126,7 @@ def save_target(points: np.ndarray, path: str | Path, meta: dict[str, Any] | Non
         with atomic.atomic_path(path, suffix=".npz") as tmp:
             np.savez(tmp, ri=points.T.copy(), **({"meta": json.dumps(meta)} if meta else {}))
     elif suffix == ".csv":
-        lines = ["x,y,z"] + [f"{p[0]!r},{p[1]!r},{p[2]!r}" for p in points]
+        lines = ["x,y,z"] + [",".join(repr(float(v)) for v in p) for p in points]
         atomic.write_text(path, "\n".join(lines) + "\n")
     else:
         raise InputError(f"--out: '{path}' must end in .mat, .npz or .csv")

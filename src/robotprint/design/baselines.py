@@ -1,0 +1,93 @@
+"""Other optimizers on the same problem: CMA-ES (pycma) and differential evolution (SciPy).
+
+Both see the problem only through :class:`~robotprint.design.problem.Problem`, in
+batches, and stop at the first generation whose best cost is below ``tolerance`` or when
+``max_evaluations`` is spent. Each returns the best design, its cost and the evaluation
+count at which each of the costs in ``milestones`` was first reached.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robotprint.design.problem import Problem
+
+
+@dataclass
+class BaselineResult:
+    """Best design and cost; evaluations and wall time to first reach each milestone."""
+
+    design: np.ndarray
+    cost: float
+    evaluations: int
+    wall_time: float
+    reached: dict[float, tuple[int, float]] = field(default_factory=dict)
+
+
+class _Tracker:
+    def __init__(self, problem: Problem, milestones: tuple[float, ...]) -> None:
+        self.problem, self.milestones = problem, milestones
+        self.best, self.best_x = np.inf, None
+        self.reached: dict[float, tuple[int, float]] = {}
+        self.start = time.perf_counter()
+
+    def __call__(self, designs: np.ndarray) -> np.ndarray:
+        costs = self.problem.evaluate(designs)
+        i = int(np.argmin(costs))
+        if costs[i] < self.best:
+            self.best, self.best_x = float(costs[i]), np.array(designs[i])
+        for m in self.milestones:
+            if self.best < m and m not in self.reached:
+                self.reached[m] = (self.problem.evaluations, time.perf_counter() - self.start)
+        return costs
+
+    def result(self) -> BaselineResult:
+        return BaselineResult(self.best_x, self.best, self.problem.evaluations,
+                              time.perf_counter() - self.start, self.reached)
+
+
+def run_cma(problem: Problem, seed: int, tolerance: float = 1e-6,
+            max_evaluations: int = 20000, milestones: tuple[float, ...] = (0.02, 1e-6),
+            population: int | None = None) -> BaselineResult:
+    """CMA-ES in the box, on coordinates scaled to [0, 1]."""
+    import cma
+
+    space = problem.space
+    track = _Tracker(problem, milestones)
+    rng = np.random.default_rng(seed)
+    options = {"bounds": [0.0, 1.0], "seed": int(rng.integers(1, 2**31 - 1)),
+               "verbose": -9, "maxfevals": max_evaluations, "tolfun": 0.0, "tolx": 1e-14}
+    if population:
+        options["popsize"] = population
+    es = cma.CMAEvolutionStrategy(rng.random(space.size), 0.3, options)
+    while not es.stop() and track.best >= tolerance:
+        unit = np.array(es.ask())
+        costs = track(space.lower + space.width * unit)
+        es.tell(list(unit), list(costs))
+    return track.result()
+
+
+def run_de(problem: Problem, seed: int, tolerance: float = 1e-6,
+           max_evaluations: int = 20000, milestones: tuple[float, ...] = (0.02, 1e-6),
+           population: int = 15) -> BaselineResult:
+    """SciPy's differential evolution, vectorised (one batch per generation)."""
+    from scipy.optimize import differential_evolution
+
+    space = problem.space
+    track = _Tracker(problem, milestones)
+
+    def batch(x: np.ndarray) -> np.ndarray:
+        return track(np.asarray(x).T)
+
+    def stop(intermediate_result) -> bool:
+        return track.best < tolerance
+
+    generations = max(1, max_evaluations // (population * space.size))
+    differential_evolution(batch, list(zip(space.lower, space.upper, strict=True)),
+                           vectorized=True, updating="deferred", seed=seed, tol=0.0,
+                           atol=0.0, maxiter=generations, popsize=population, polish=False,
+                           callback=stop)
+    return track.result()

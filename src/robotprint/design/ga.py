@@ -1,0 +1,192 @@
+"""The seed's genetic algorithm (section 2.1.1 and Part 2 steps 1-6), checkpointed.
+
+1. S random strings, uniform in the search box.
+2. Evaluate; rank by cost.
+3. Keep the top P parents; they are not evaluated again (Remark 2).
+4. Mate adjacent pairs (1, 2), (3, 4), ...: each pair makes two children,
+   ``Phi p_i + (1 - Phi) p_{i+1}`` and ``Phi' p_{i+1} + (1 - Phi') p_i``, with a fresh
+   Phi per component (uniform in ``ga.mating_range``; beyond [0, 1] it mutates, Remark 1;
+   children are then clipped to the original bounds).
+5. Fill the population with S - P - C fresh random strings from the current box.
+6. Repeat until the best cost is below TOL or G generations have been evaluated.
+Option: every ``restart_every`` generations, rescale the box around the best string
+(half-width times ``restart_shrink``, clipped to the original bounds).
+
+All randomness comes from one ``numpy.random.Generator`` seeded by the user: the same seed
+gives the same result. After each generation the state (population, costs, RNG state,
+box, history, a hash of the design and target) is written atomically to a JSON
+checkpoint; :func:`run_ga` with ``resume=True`` continues from it and ends exactly as an
+uninterrupted run would.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robotprint import atomic
+from robotprint.design.problem import Problem
+from robotprint.errors import InputError
+
+HISTORY_COLUMNS = ("generation", "best", "mean_parents", "mean_population", "evaluations",
+                   "wall_time")
+
+
+@dataclass
+class GAState:
+    """Everything a generation hands to the next (and to a checkpoint)."""
+
+    generation: int
+    population: np.ndarray  # (S, d), ranked
+    costs: np.ndarray  # (S,), ascending
+    lower: np.ndarray  # current search box
+    upper: np.ndarray
+    rng_state: dict[str, Any]
+    evaluations: int
+    history: dict[str, list[float]] = field(default_factory=dict)
+    best_of_generation: list[list[float]] = field(default_factory=list)
+
+    def to_json(self, digest: str) -> str:
+        return json.dumps({
+            "digest": digest, "generation": self.generation,
+            "population": self.population.tolist(), "costs": self.costs.tolist(),
+            "lower": self.lower.tolist(), "upper": self.upper.tolist(),
+            "rng_state": self.rng_state, "evaluations": self.evaluations,
+            "history": self.history, "best_of_generation": self.best_of_generation,
+        })
+
+    @classmethod
+    def from_json(cls, text: str, digest: str) -> GAState:
+        data = json.loads(text)
+        if data.get("digest") != digest:
+            raise InputError("checkpoint: it was made for another design, target or seed; "
+                             "remove it or run without --resume")
+        return cls(generation=data["generation"], population=np.array(data["population"]),
+                   costs=np.array(data["costs"]), lower=np.array(data["lower"]),
+                   upper=np.array(data["upper"]), rng_state=data["rng_state"],
+                   evaluations=data["evaluations"], history=data["history"],
+                   best_of_generation=data["best_of_generation"])
+
+
+@dataclass
+class GAResult:
+    """The outcome of a GA run: the final ranked population and the history."""
+
+    population: np.ndarray
+    costs: np.ndarray
+    history: dict[str, np.ndarray]
+    evaluations: int
+    generations: int
+    top_history: np.ndarray  # (generations, 4): costs of the top four each generation
+
+
+def run_ga(
+    problem: Problem,
+    settings: Any,
+    seed: int,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    digest: str = "",
+    on_generation: Callable[[GAState], None] | None = None,
+) -> GAResult:
+    """Run the seed's GA on a problem.
+
+    Parameters
+    ----------
+    problem : Problem
+    settings : robotprint.design.space.GASettings
+    seed : int
+        Seed of the ``numpy.random.Generator`` (PCG64).
+    checkpoint : path, optional
+        JSON file written atomically after every generation.
+    resume : bool
+        Continue from ``checkpoint`` if it exists.
+    digest : str
+        Identifies design, target and seed; a checkpoint with another digest is refused.
+    on_generation : callable, optional
+        Called with the state after every generation (progress bars).
+    """
+    space = problem.space
+    size, parents = settings.population, settings.parents
+    children = settings.child_count
+    rng = np.random.default_rng(seed)
+    start = time.perf_counter()
+    state = None
+    if resume and checkpoint is not None and Path(checkpoint).is_file():
+        state = GAState.from_json(Path(checkpoint).read_text(encoding="utf-8"), digest)
+        rng.bit_generator.state = state.rng_state
+        start -= state.history["wall_time"][-1] if state.history.get("wall_time") else 0.0
+    if state is None:
+        population = space.lower + space.width * rng.random((size, space.size))
+        costs = problem.evaluate(population)
+        state = _ranked(GAState(1, population, costs, space.lower.copy(), space.upper.copy(),
+                                {}, size, {c: [] for c in HISTORY_COLUMNS}, []))
+        _record(state, parents, start, rng)
+        _save(state, checkpoint, digest)
+        if on_generation:
+            on_generation(state)
+    while state.generation < settings.generations and state.costs[0] >= settings.tolerance:
+        population = _breed(state, parents, children, size, settings, rng, space)
+        fresh = problem.evaluate(population[parents:])
+        costs = np.concatenate([state.costs[:parents], fresh])
+        state = _ranked(GAState(state.generation + 1, population, costs, state.lower,
+                                state.upper, {}, state.evaluations + fresh.size, state.history,
+                                state.best_of_generation))
+        if settings.restart_every and state.generation % settings.restart_every == 0:
+            half = 0.5 * (state.upper - state.lower) * settings.restart_shrink
+            best = state.population[0]
+            state.lower = np.maximum(space.lower, best - half)
+            state.upper = np.minimum(space.upper, best + half)
+        _record(state, parents, start, rng)
+        _save(state, checkpoint, digest)
+        if on_generation:
+            on_generation(state)
+    history = {k: np.asarray(v) for k, v in state.history.items()}
+    return GAResult(state.population, state.costs, history, state.evaluations,
+                    state.generation, np.asarray(state.best_of_generation))
+
+
+def _ranked(state: GAState) -> GAState:
+    order = np.argsort(state.costs, kind="stable")
+    state.population, state.costs = state.population[order], state.costs[order]
+    return state
+
+
+def _record(state: GAState, parents: int, start: float, rng: np.random.Generator) -> None:
+    h = state.history
+    h["generation"].append(state.generation)
+    h["best"].append(float(state.costs[0]))
+    h["mean_parents"].append(float(np.mean(state.costs[:parents])))
+    h["mean_population"].append(float(np.mean(state.costs)))
+    h["evaluations"].append(state.evaluations)
+    h["wall_time"].append(time.perf_counter() - start)
+    state.best_of_generation.append([float(c) for c in state.costs[:4]])
+    state.rng_state = rng.bit_generator.state
+
+
+def _breed(state: GAState, parents: int, children: int, size: int, settings: Any,
+           rng: np.random.Generator, space: Any) -> np.ndarray:
+    top = state.population[:parents]
+    low, high = settings.mating_range
+    kids = np.empty((children, space.size))
+    for pair in range(children // 2):
+        a, b = top[2 * pair], top[2 * pair + 1]
+        phi_1 = rng.uniform(low, high, space.size)
+        phi_2 = rng.uniform(low, high, space.size)
+        kids[2 * pair] = phi_1 * a + (1 - phi_1) * b
+        kids[2 * pair + 1] = phi_2 * b + (1 - phi_2) * a
+    kids = np.clip(kids, space.lower, space.upper)
+    fresh = state.lower + (state.upper - state.lower) * rng.random(
+        (size - parents - children, space.size))
+    return np.concatenate([top, kids, fresh])
+
+
+def _save(state: GAState, checkpoint: str | Path | None, digest: str) -> None:
+    if checkpoint is not None:
+        atomic.write_text(checkpoint, state.to_json(digest))

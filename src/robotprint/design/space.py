@@ -1,0 +1,222 @@
+"""Design files and the space of free parameters.
+
+A design file (TOML) names a scenario, the objective, the free parameters with their
+bounds (the same names as ``--set``) and the settings of the genetic algorithm and of the
+refinement::
+
+    name = "part2"
+    scenario = "assignment"          # a preset, or a path relative to this file
+    set = []                         # overrides applied to the scenario first
+    [objective]
+    model = "freefall"               # or "full" (any scheme: objective.scheme)
+    [parameters]
+    "arm.rates[0]" = [15.0, 16.0]
+    [ga]
+    population = 100
+    [refine]
+    starts = 4
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from robotprint.errors import InputError
+from robotprint.scenario import (
+    Scenario,
+    describe_validation_error,
+    load_scenario,
+    read_toml,
+)
+
+#: Parameters the closed-form free-fall objective depends on.
+KINEMATIC_PREFIXES = ("arm.base[", "arm.link_lengths[", "arm.initial_angles[", "arm.rates[",
+                      "extrusion.velocity[")
+
+
+class _Table(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Objective(_Table):
+    """What a design is scored by."""
+
+    model: Literal["freefall", "full"] = Field(
+        "freefall", description="freefall (closed form, gravity only) | full (time-stepped)")
+    scheme: Literal["dopri5", "rk4", "seed"] | None = Field(
+        None, description="full model: the time-stepping scheme (default: the scenario's)")
+
+
+class GASettings(_Table):
+    """The seed's genetic algorithm (section 2.1.1, Part 2 steps 1-6)."""
+
+    population: int = Field(100, ge=2, description="strings per generation S")
+    parents: int = Field(10, ge=2, description="top strings kept, not re-evaluated, P")
+    children: int | None = Field(None, ge=0, description="children per generation (default P)")
+    generations: int = Field(100, ge=1, description="at most G generations")
+    tolerance: float = Field(0.02, ge=0.0, description="stop once the best cost is below TOL")
+    restart_every: int = Field(0, ge=0, description="rescale the box around the best every N "
+                               "generations (0: never)")
+    restart_shrink: float = Field(0.5, gt=0.0, le=1.0,
+                                  description="box half-width factor at each restart")
+    mating_range: tuple[float, float] = Field(
+        (0.0, 1.0), description="Phi is uniform in this range; beyond [0, 1] it mutates")
+
+    @model_validator(mode="after")
+    def _sizes_fit(self) -> GASettings:
+        children = self.parents if self.children is None else self.children
+        if children % 2 or children > self.parents:
+            raise ValueError("ga.children: must be even and at most ga.parents "
+                             "(adjacent pairs of parents make two children each)")
+        if self.parents + children > self.population:
+            raise ValueError("ga.population: must be at least ga.parents + ga.children")
+        if self.mating_range[0] > self.mating_range[1]:
+            raise ValueError("ga.mating_range: must be [low, high] with low <= high")
+        return self
+
+    @property
+    def child_count(self) -> int:
+        """Children per generation."""
+        return self.parents if self.children is None else self.children
+
+
+class RefineSettings(_Table):
+    """Gradient-based refinement after the GA (seed step 6)."""
+
+    enabled: bool = Field(True, description="refine the best designs after the GA")
+    starts: int = Field(4, ge=1, description="refine from this many best distinct designs")
+    max_evaluations: int = Field(400, ge=1, description="cost evaluations per start")
+
+
+class DesignFile(_Table):
+    """A whole design file (see the module docstring)."""
+
+    name: str = "design"
+    description: str = ""
+    scenario: str = "assignment"
+    set: list[str] = Field(default_factory=list, description="scenario overrides")
+    objective: Objective = Objective()
+    parameters: dict[str, tuple[float, float]]
+    ga: GASettings = GASettings()
+    refine: RefineSettings = RefineSettings()
+
+    @model_validator(mode="after")
+    def _parameters_given(self) -> DesignFile:
+        if not self.parameters:
+            raise ValueError("parameters: name at least one free parameter with [low, high]")
+        for name, (low, high) in self.parameters.items():
+            if not (np.isfinite(low) and np.isfinite(high)) or not low < high:
+                raise ValueError(f"parameters.{name}: bounds must be finite with low < high "
+                                 f"(got [{low}, {high}])")
+        return self
+
+
+@dataclass(frozen=True)
+class DesignSpace:
+    """Named parameters with box bounds.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Scenario fields, as for ``--set`` (``"arm.rates[0]"``).
+    lower, upper : (d,) float
+    """
+
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def size(self) -> int:
+        """Number of free parameters d."""
+        return len(self.names)
+
+    @property
+    def width(self) -> np.ndarray:
+        """upper - lower, (d,)."""
+        return self.upper - self.lower
+
+    def as_dict(self, x: np.ndarray) -> dict[str, float]:
+        """A design (d,) by parameter name."""
+        return {name: float(v) for name, v in zip(self.names, x, strict=True)}
+
+    def apply(self, scenario: Scenario, x: np.ndarray) -> Scenario:
+        """The scenario with the design's values set (validated)."""
+        return scenario.with_overrides(self.as_dict(x))
+
+
+@dataclass(frozen=True)
+class Design:
+    """A loaded design: the file's settings, its scenario and its space."""
+
+    spec: DesignFile
+    scenario: Scenario
+    space: DesignSpace
+
+    def digest(self) -> str:
+        """SHA-256 of the resolved design (settings and scenario), for checkpoints."""
+        text = json.dumps({"spec": self.spec.model_dump(mode="json"),
+                           "scenario": self.scenario.to_dict()}, sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def with_settings(self, ga: dict[str, Any] | None = None,
+                      refine: dict[str, Any] | None = None) -> Design:
+        """A copy with some GA or refinement settings replaced (validated)."""
+        data = self.spec.model_dump(mode="python")
+        data["ga"].update({k: v for k, v in (ga or {}).items() if v is not None})
+        data["refine"].update({k: v for k, v in (refine or {}).items() if v is not None})
+        spec = _validate(data)
+        return Design(spec=spec, scenario=self.scenario, space=self.space)
+
+
+def _validate(data: dict[str, Any]) -> DesignFile:
+    try:
+        return DesignFile.model_validate(data)
+    except ValidationError as exc:
+        raise InputError(f"design: {describe_validation_error(exc)}") from None
+
+
+def load_design(name_or_path: str | Path, overrides: list[str] | None = None) -> Design:
+    """Load a design preset (``"part2"``, ``"section2.2"``) or a design TOML file.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+    overrides : list of str, optional
+        Scenario overrides applied after the file's own ``set`` list.
+
+    Raises
+    ------
+    InputError
+        Broken file, unknown parameter, inverted or empty bounds, bad settings.
+    """
+    data, _ = read_toml(name_or_path, kind="design")
+    spec = _validate(data)
+    base = Path(name_or_path).parent if Path(name_or_path).suffix == ".toml" else Path(".")
+    scenario_ref = spec.scenario
+    if scenario_ref.endswith(".toml") and not Path(scenario_ref).is_absolute():
+        scenario_ref = str(base / scenario_ref)
+    scenario = load_scenario(scenario_ref, [*spec.set, *(overrides or [])])
+    if spec.objective.scheme is not None:
+        scenario = scenario.with_overrides({"numerics.scheme": spec.objective.scheme})
+    names = tuple(spec.parameters)
+    lower = np.array([spec.parameters[n][0] for n in names], dtype=float)
+    upper = np.array([spec.parameters[n][1] for n in names], dtype=float)
+    space = DesignSpace(names, lower, upper)
+    for name in names:
+        if spec.objective.model == "freefall" and not name.startswith(KINEMATIC_PREFIXES):
+            raise InputError(f"parameters.{name}: the freefall objective depends only on "
+                             "arm.* and extrusion.velocity[i]")
+        for value in (spec.parameters[name][0], spec.parameters[name][1]):
+            try:
+                scenario.with_overrides({name: value})
+            except InputError as exc:
+                raise InputError(f"parameters.{name}: {exc}") from None
+    return Design(spec=spec, scenario=scenario, space=space)

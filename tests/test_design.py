@@ -1,0 +1,265 @@
+"""Inverse design: objectives, the GA, refinement, checkpoints, targets."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import robotprint as rp
+from conftest import COURSE_FILE, gravity_only
+from robotprint.design.cost import cost
+from robotprint.design.ga import run_ga
+from robotprint.design.problem import FreefallProblem, FullModelProblem
+from robotprint.design.space import load_design
+from robotprint.freefall import freefall_landing
+
+GENERATOR = {"arm.rates[0]": 5 * math.pi, "arm.rates[1]": 5 * math.pi,
+             "arm.rates[2]": 2 * math.pi, "extrusion.velocity[1]": -math.pi}
+
+
+@pytest.fixture(scope="module")
+def course_target() -> np.ndarray:
+    return rp.load_target(COURSE_FILE, 3000)
+
+
+def test_freefall_agrees_with_time_stepping_without_field_and_drag(small):
+    sc = gravity_only(small, **{"arm.rates": [3.0, -2.0, 8.0],
+                                "extrusion.velocity": [0.2, -1.0, 0.1]})
+    exact = freefall_landing(sc)
+    for scheme in ("dopri5", "rk4"):
+        np.testing.assert_allclose(rp.simulate(sc, scheme=scheme).landing_position, exact,
+                                   rtol=0, atol=1e-11)
+
+
+def test_compiled_costs_equal_the_numpy_closed_form(course_target):
+    design = load_design("part2")
+    problem = FreefallProblem(design, course_target)
+    rng = np.random.default_rng(0)
+    designs = design.space.lower + design.space.width * rng.random((16, 4))
+    got = problem.evaluate(designs)
+    rates = designs[:, :3]
+    extrusion = np.zeros((16, 3))
+    extrusion[:, 1] = designs[:, 3]
+    ref = cost(freefall_landing(design.scenario, rates[:, None, :][:, 0], extrusion),
+               course_target)
+    np.testing.assert_allclose(got, ref, rtol=1e-11)
+    assert problem.evaluations == 16
+
+
+def test_the_course_file_was_made_by_5pi_5pi_2pi_minus_pi(course_target):
+    design = load_design("part2")
+    problem = FreefallProblem(design, course_target)
+    x = np.array([GENERATOR[n] for n in design.space.names])
+    assert problem.evaluate(x[None])[0] < 1e-13
+    assert cost(problem.landing(x), course_target) < 1e-13
+
+
+def test_part2_on_the_course_file_reaches_pi_below_1e_6(course_target, tmp_path):
+    result = rp.optimize("part2", COURSE_FILE, seed=7, out=tmp_path)
+    assert result.cost < 1e-6
+    assert result.cost_before_refinement < 0.2
+    for name, value in GENERATOR.items():
+        assert result.design[name] == pytest.approx(value, abs=1e-6)
+    best = json.loads((tmp_path / "best.json").read_text())
+    assert best["cost"] == result.cost and best["design"] == result.design
+    history = np.genfromtxt(tmp_path / "history.csv", delimiter=",", names=True)
+    assert np.all(np.diff(history["best"]) <= 0)  # parents are kept: monotone
+    top = (tmp_path / "top.csv").read_text().splitlines()
+    assert top[0].startswith("rank,arm.rates[0]") and len(top) >= 5
+    for name in ("convergence.png", "pattern.png", "checkpoint.json"):
+        assert (tmp_path / name).is_file()
+
+
+def test_ga_keeps_parents_without_reevaluating_them(course_target):
+    design = load_design("part2").with_settings(ga={"tolerance": 0.0, "generations": 12})
+    problem = FreefallProblem(design, course_target)
+    result = run_ga(problem, design.spec.ga, seed=1)
+    s, p = 100, 10
+    assert result.evaluations == problem.evaluations == s + 11 * (s - p)
+    assert np.all(np.diff(result.history["best"]) <= 0)
+    assert np.all((result.population >= design.space.lower)
+                  & (result.population <= design.space.upper))
+
+
+def test_same_seed_same_result_other_seed_other_path(course_target):
+    design = load_design("part2").with_settings(ga={"generations": 8, "tolerance": 0.0})
+    a = run_ga(FreefallProblem(design, course_target), design.spec.ga, seed=5)
+    b = run_ga(FreefallProblem(design, course_target), design.spec.ga, seed=5)
+    c = run_ga(FreefallProblem(design, course_target), design.spec.ga, seed=6)
+    np.testing.assert_array_equal(a.population, b.population)
+    np.testing.assert_array_equal(a.costs, b.costs)
+    assert not np.array_equal(a.population, c.population)
+
+
+def test_restarts_shrink_the_box_around_the_best(course_target):
+    design = load_design("part2").with_settings(
+        ga={"generations": 7, "tolerance": 0.0, "restart_every": 3, "restart_shrink": 0.25})
+    problem = FreefallProblem(design, course_target)
+    seen = []
+    run_ga(problem, design.spec.ga, seed=2, on_generation=lambda s: seen.append(
+        (s.generation, s.upper - s.lower, s.population[0].copy(), s.lower.copy(),
+         s.upper.copy())))
+    states = {g: rest for g, *rest in seen}
+    for restart in (3, 6):
+        width, best, lower, upper = states[restart]
+        previous = states[restart - 1][0]
+        # the new box is centred on the best, shrunk, and clipped to the bounds
+        assert np.all(width <= 0.25 * previous + 1e-12)
+        assert np.all(lower <= best) and np.all(best <= upper)
+        np.testing.assert_allclose(lower, np.maximum(design.space.lower, best - 0.125 * previous))
+    assert np.all(states[1][0] == design.space.width) and np.all(states[2][0] == states[1][0])
+
+
+def test_cma_and_de_run_on_the_same_problem(course_target):
+    from robotprint.design.baselines import run_cma, run_de
+
+    design = load_design("part2")
+    for runner in (run_cma, run_de):
+        problem = FreefallProblem(design, course_target)
+        found = runner(problem, seed=0, tolerance=0.02, max_evaluations=20000)
+        assert found.cost < 0.02 and 0.02 in found.reached
+        assert found.evaluations == problem.evaluations
+
+
+def test_full_model_objective_matches_simulate(small):
+    design = load_design("section2.2", ["numerics.duration=0.01"])
+    sc = design.scenario
+    x = np.array([11.0, 1.5, 9.0, -1.2, -0.8e-7])
+    target = np.ones((sc.release_times().size, 3))
+    problem = FullModelProblem(design, target)
+    assert problem.fast
+    reference = rp.simulate(design.space.apply(sc, x)).landing_position
+    np.testing.assert_array_equal(problem.landing(x), reference)
+    assert problem.evaluate(np.array([x]))[0] == pytest.approx(cost(reference, target))
+
+
+def test_target_files_round_trip_and_bad_targets(tmp_path, small):
+    points = freefall_landing(small)
+    for suffix in (".mat", ".npz", ".csv"):
+        path = tmp_path / f"t{suffix}"
+        from robotprint.io import save_target
+
+        save_target(points, path)
+        np.testing.assert_array_equal(rp.load_target(path, points.shape[0]), points)
+    with pytest.raises(rp.InputError, match="has 60 droplets, the design releases 3000"):
+        rp.load_target(tmp_path / "t.mat", 3000)
+    import scipy.io
+
+    scipy.io.savemat(tmp_path / "no_ri.mat", {"x": np.zeros((3, 5))})
+    with pytest.raises(rp.InputError, match="no variable 'ri'"):
+        rp.load_target(tmp_path / "no_ri.mat")
+    scipy.io.savemat(tmp_path / "bad_shape.mat", {"ri": np.zeros((4, 5))})
+    with pytest.raises(rp.InputError, match="must be 3 x N"):
+        rp.load_target(tmp_path / "bad_shape.mat")
+    (tmp_path / "junk.mat").write_bytes(b"not a mat file")
+    with pytest.raises(rp.InputError, match="cannot read"):
+        rp.load_target(tmp_path / "junk.mat")
+    with pytest.raises(rp.InputError, match="no such file"):
+        rp.load_target(tmp_path / "missing.mat")
+
+
+@pytest.mark.parametrize("text, words", [
+    ('[parameters]\n"arm.rates[0]" = [16.0, 15.0]\n', "low < high"),
+    ('[parameters]\n"arm.rates[0]" = [15.0, 15.0]\n', "low < high"),
+    ('[parameters]\n"arm.speed[0]" = [1.0, 2.0]\n', "parameters.arm.speed[0]"),
+    ('[parameters]\n"droplet.radius" = [1e-3, 2e-3]\n', "freefall objective"),
+    ('[parameters]\n"arm.rates[5]" = [1.0, 2.0]\n', "out of range"),
+    ('[parameters]\n', "at least one free parameter"),
+    ('[parameters]\n"arm.rates[0]" = [1.0, 2.0]\n[ga]\npopulation = 5\nparents = 4\n',
+     "ga.population"),
+])
+def test_bad_design_files(tmp_path, text, words):
+    path = tmp_path / "d.toml"
+    path.write_text(text)
+    with pytest.raises(rp.InputError) as err:
+        load_design(path)
+    assert words in str(err.value)
+    proc = subprocess.run([sys.executable, "-m", "robotprint", "optimize", str(path), "--target",
+                           str(COURSE_FILE), "--out", str(tmp_path / "o")], capture_output=True,
+                          text=True)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in proc.stderr and not (tmp_path / "o").exists()
+
+
+def test_optimize_cli_with_a_wrong_target(tmp_path, small):
+    from robotprint.io import save_target
+
+    save_target(freefall_landing(small), tmp_path / "short.mat")
+    proc = subprocess.run([sys.executable, "-m", "robotprint", "optimize", "part2", "--target",
+                           str(tmp_path / "short.mat"), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "60 droplets, the design releases 3000" in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def _design_file(tmp_path):
+    path = tmp_path / "slow.toml"
+    path.write_text("""
+name = "slow"
+scenario = "assignment"
+set = ["numerics.duration = 0.4", "numerics.scheme = 'seed'"]
+[objective]
+model = "full"
+[parameters]
+"arm.rates[2]" = [8.0, 12.0]
+"extrusion.velocity[1]" = [-1.5, -1.0]
+"bed.pixel_charge" = [-1e-4, -6e-5]
+[ga]
+population = 12
+parents = 4
+generations = 14
+tolerance = 0.0
+restart_every = 5
+[refine]
+enabled = false
+""")
+    return path
+
+
+def test_a_killed_run_resumes_to_the_same_best(tmp_path):
+    design = _design_file(tmp_path)
+    target = tmp_path / "target.npz"
+    sc = load_design(design).scenario.with_overrides({"arm.rates[2]": 10.3,
+                                                      "extrusion.velocity[1]": -1.2})
+    from robotprint.io import save_target
+
+    save_target(rp.simulate(sc).landing_position, target)
+    command = [sys.executable, "-m", "robotprint", "optimize", str(design), "--target",
+               str(target), "--seed", "11"]
+    whole = subprocess.run([*command, "--out", str(tmp_path / "whole")], capture_output=True,
+                           text=True, timeout=600)
+    assert whole.returncode == 0, whole.stderr
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([*command, "--out", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    checkpoint = out / "checkpoint.json"
+    deadline = time.time() + 300
+    generation = 0
+    while time.time() < deadline and proc.poll() is None:
+        if checkpoint.is_file():
+            generation = json.loads(checkpoint.read_text())["generation"]
+            if generation >= 4:
+                break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    killed_at = json.loads(checkpoint.read_text())["generation"]
+    assert 4 <= killed_at < 14 and not (out / "best.json").exists()
+    resumed = subprocess.run([*command, "--out", str(out), "--resume"], capture_output=True,
+                             text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads((out / "best.json").read_text()) == json.loads(
+        (tmp_path / "whole" / "best.json").read_text())
+    a = np.genfromtxt(out / "history.csv", delimiter=",", names=True)
+    b = np.genfromtxt(tmp_path / "whole" / "history.csv", delimiter=",", names=True)
+    for column in ("generation", "best", "mean_parents", "mean_population", "evaluations"):
+        np.testing.assert_array_equal(a[column], b[column])
