@@ -73,12 +73,13 @@ def test_field_kernel_equals_direct_summation(assignment):
     ref = coulomb.field_numpy(points, assignment.pixel_positions(), assignment.pixel_charges(),
                               assignment.bed.softening_length)
     work = np.empty((3, pixels.shape[1]))
-    got = np.array([coulomb.field(*p, pixels, 1e-12, work) for p in points])
+    # the pixel array holds charges relative to the uniform charge, -8e-5 C
+    got = -8e-5 * np.array([coulomb.field(*p, pixels, 1e-12, work) for p in points])
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=0)
     ex, ey, ez = (np.empty(200) for _ in range(3))
     coulomb.field_many(points[:, 0].copy(), points[:, 1].copy(), points[:, 2].copy(), 200,
                        pixels, 1e-12, ex, ey, ez)
-    np.testing.assert_array_equal(np.column_stack([ex, ey, ez]), got)  # same order, same bits
+    np.testing.assert_array_equal(-8e-5 * np.column_stack([ex, ey, ez]), got)  # same bits
 
 
 def test_field_is_finite_on_a_pixel(assignment):

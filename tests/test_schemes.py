@@ -90,9 +90,9 @@ def test_dormand_prince_tableau_is_fifth_order(small):
         stages = np.empty((6, 7))
         work, tmp, new = np.empty((3, 0)), np.empty(7), np.empty(7)
         for _ in range(int(round(t_end / h))):
-            rp_engine_rates(state, params, pixels, work, stages[0])
-            runge_kutta._step(state, h, runge_kutta.DP_A, runge_kutta.DP_B, stages, params,
-                              pixels, work, tmp, new)
+            rp_engine_rates(state, 0.0, params, pixels, work, stages[0])
+            runge_kutta._step(state, h, runge_kutta.DP_A, runge_kutta.DP_B, stages, 0.0,
+                              params, pixels, work, tmp, new)
             state = new.copy()
         errors.append(np.abs(state[:3] - exact).max())
     assert fit_slope(hs, np.array(errors)) == pytest.approx(SCHEMES["dopri5"].order, abs=0.3)
@@ -245,6 +245,7 @@ def test_compiled_path_equals_the_numpy_path(small):
     })
     model = ReferenceModel(sc)
     from robotprint.engine import rates
+    from robotprint.physics.layout import Q_OVER_M
     from robotprint.physics.model import pack
 
     params, pixels = pack(sc)
@@ -254,7 +255,7 @@ def test_compiled_path_equals_the_numpy_path(small):
     got = np.empty_like(states)
     work = np.empty((3, pixels.shape[1]))
     for i, s in enumerate(states):
-        rates(s, params, pixels, work, got[i])
+        rates(s, params[Q_OVER_M], params, pixels, work, got[i])
     np.testing.assert_allclose(got, model.rates(states), rtol=1e-11, atol=1e-12)
     from robotprint.forward import _integrate_reference, initial_states
 

@@ -16,23 +16,27 @@ import numpy as np
 from numba import njit
 
 from robotprint.physics import coulomb, drag, gravity, lorentz, magnetic, thermal
-from robotprint.physics.layout import ELECTRIC, Q_OVER_M, SOFTENING2, VFX, VFY, VFZ
+from robotprint.physics.layout import ELECTRIC, SOFTENING2, VFX, VFY, VFZ
 
 STATE_SIZE = 7
 
 
 @njit(cache=True, error_model="numpy")
 def rates_given_field(
-    state: np.ndarray, ex: float, ey: float, ez: float, params: np.ndarray, out: np.ndarray
+    state: np.ndarray, ex: float, ey: float, ez: float, factor: float, params: np.ndarray,
+    out: np.ndarray,
 ) -> None:
-    """Write d(state)/dt into ``out`` (7,), given the pixel field (V/m) at the droplet."""
+    """Write d(state)/dt into ``out`` (7,), given the pixel sum (ex, ey, ez) at the droplet.
+
+    The field's acceleration is ``factor * (ex, ey, ez)``; ``factor`` is the droplet's
+    charge over mass times the bed's charge scale (see :func:`robotprint.physics.model.pack`).
+    """
     x, y, z = state[0], state[1], state[2]
     vx, vy, vz = state[3], state[4], state[5]
     ax, ay, az = gravity.acceleration(params)
-    qm = params[Q_OVER_M]
-    ax += qm * ex
-    ay += qm * ey
-    az += qm * ez
+    ax += factor * ex
+    ay += factor * ey
+    az += factor * ez
     ux = params[VFX] - vx
     uy = params[VFY] - vy
     uz = params[VFZ] - vz
@@ -54,13 +58,16 @@ def rates_given_field(
 
 @njit(cache=True, error_model="numpy")
 def rates(
-    state: np.ndarray, params: np.ndarray, pixels: np.ndarray, work: np.ndarray, out: np.ndarray
+    state: np.ndarray, factor: float, params: np.ndarray, pixels: np.ndarray, work: np.ndarray,
+    out: np.ndarray,
 ) -> None:
     """Write d(state)/dt of one droplet into ``out`` (7,).
 
     Parameters
     ----------
     state : (7,) x, y, z (m), vx, vy, vz (m/s), theta (K)
+    factor : float
+        Field acceleration per unit pixel sum (C/kg times the bed's charge scale)
     params : model vector (:mod:`robotprint.physics.layout`)
     pixels : (4, P) charged pixels
     work : (3, P) scratch for the field sum
@@ -69,4 +76,4 @@ def rates(
     ex = ey = ez = 0.0
     if params[ELECTRIC] != 0.0:
         ex, ey, ez = coulomb.field(state[0], state[1], state[2], pixels, params[SOFTENING2], work)
-    rates_given_field(state, ex, ey, ez, params, out)
+    rates_given_field(state, ex, ey, ez, factor, params, out)

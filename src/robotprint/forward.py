@@ -106,7 +106,8 @@ class Result:
             "on_bed_fraction": float(self.on_bed.mean()) if self.count else 0.0,
             "mean_flight_time": float(self.flight_time[landed].mean()) if landed.any() else 0.0,
             "spread": float(np.sqrt(np.mean(np.sum((pos - pos.mean(0)) ** 2, 1))))
-            if landed.any() else 0.0,
+            if landed.any()
+            else 0.0,
             "wall_time": self.wall_time,
         }
 
@@ -132,8 +133,9 @@ class Result:
         theta = states[:, 6].copy()
         on_bed = self.landed & (self.landing_time <= t)
         elapsed = t - self.landing_time[on_bed]
-        theta[on_bed] = bed_temperature(bed_contact(self.scenario),
-                                        self.landing_temperature[on_bed], elapsed)
+        theta[on_bed] = bed_temperature(
+            bed_contact(self.scenario), self.landing_temperature[on_bed], elapsed
+        )
         return present, theta
 
     def _states_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -147,9 +149,7 @@ class Result:
         flying = present & (tau < self.flight_time * (1 - 1e-12))
         if flying.any():
             if self.samples is None or self.sample_count is None:
-                raise InputError(
-                    "result: states in flight need a run with record_interval > 0"
-                )
+                raise InputError("result: states in flight need a run with record_interval > 0")
             else:
                 idx = np.flatnonzero(flying)
                 s = tau[idx] / self.record_interval
@@ -161,11 +161,16 @@ class Result:
                 # past the last sample the droplet is between it and the landing state
                 beyond = nxt == j
                 b = np.where(beyond[:, None], final[idx], b)
-                span = np.where(beyond, self.flight_time[idx] - j * self.record_interval,
-                                self.record_interval)
-                w = np.where(beyond[:, None],
-                             np.clip((tau[idx] - j * self.record_interval)
-                                     / np.maximum(span, 1e-300), 0, 1)[:, None], w)
+                span = np.where(
+                    beyond, self.flight_time[idx] - j * self.record_interval, self.record_interval
+                )
+                w = np.where(
+                    beyond[:, None],
+                    np.clip((tau[idx] - j * self.record_interval) / np.maximum(span, 1e-300), 0, 1)[
+                        :, None
+                    ],
+                    w,
+                )
                 states[idx] = (1 - w) * a + w * b
         states[~present] = np.nan
         return present, states
@@ -195,8 +200,9 @@ class Result:
         return io.save_result(self, folder)
 
 
-def initial_states(scenario: Scenario, rates: np.ndarray | None = None,
-                   extrusion: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def initial_states(
+    scenario: Scenario, rates: np.ndarray | None = None, extrusion: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Release times (N,) s and initial states (N, 7) of every droplet.
 
     ``rates`` (3,) rad/s and ``extrusion`` (3,) m/s replace the scenario's if given.
@@ -304,15 +310,19 @@ def run_kernel(
     pixels: np.ndarray,
     record_interval: float = 0.0,
     threads: int | None = None,
+    field_factor: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Run the compiled kernel of ``numerics.scheme`` on packed model arrays.
 
-    ``params`` and ``pixels`` come from :func:`robotprint.physics.model.pack` (possibly
-    adjusted, e.g. a scaled pixel charge). Returns the dict of :func:`integrate`.
+    ``params`` and ``pixels`` come from :func:`robotprint.physics.model.pack`;
+    ``field_factor`` (N,) gives each droplet its own field factor (default
+    ``params[Q_OVER_M]``), so droplets of designs with different pixel charges can share
+    one call. Returns the dict of :func:`integrate`.
     """
     import numba
 
     from robotprint.integrate import SCHEMES
+    from robotprint.physics.layout import Q_OVER_M
 
     num = scenario.numerics
     n = initial.shape[0]
@@ -329,15 +339,29 @@ def run_kernel(
         "evaluations": np.empty(n, dtype=np.int64),
     }
     kernel = SCHEMES[num.scheme].kernel
+    if field_factor is None:
+        field_factor = np.full(n, params[Q_OVER_M])
     previous = numba.get_num_threads()
     if threads is not None:
         numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     try:
         kernel(
-            np.ascontiguousarray(initial, dtype=float), np.ascontiguousarray(time_limit, float),
-            num.dt, num.tolerance, num.max_steps, params, pixels, float(record_interval),
-            out["samples"], out["sample_count"], out["final"], out["flight_time"],
-            out["status"], out["steps"], out["evaluations"],
+            np.ascontiguousarray(initial, dtype=float),
+            np.ascontiguousarray(time_limit, float),
+            np.ascontiguousarray(field_factor, dtype=float),
+            num.dt,
+            num.tolerance,
+            num.max_steps,
+            params,
+            pixels,
+            float(record_interval),
+            out["samples"],
+            out["sample_count"],
+            out["final"],
+            out["flight_time"],
+            out["status"],
+            out["steps"],
+            out["evaluations"],
         )
     finally:
         numba.set_num_threads(previous)
@@ -346,8 +370,13 @@ def run_kernel(
     return out
 
 
-def _integrate_reference(scenario: Scenario, initial: np.ndarray, time_limit: np.ndarray,
-                         field: bool, record_interval: float) -> dict[str, np.ndarray]:
+def _integrate_reference(
+    scenario: Scenario,
+    initial: np.ndarray,
+    time_limit: np.ndarray,
+    field: bool,
+    record_interval: float,
+) -> dict[str, np.ndarray]:
     from robotprint.integrate import reference
 
     num = scenario.numerics
@@ -358,7 +387,8 @@ def _integrate_reference(scenario: Scenario, initial: np.ndarray, time_limit: np
     if record_interval > 0:
         raise InputError("record_interval: not available with a registered submodel")
     model = reference.ReferenceModel(scenario, field_on=field)
-    out = reference.run(model, num.scheme, initial, time_limit, num.dt, num.max_steps,
-                        num.domain_radius)
+    out = reference.run(
+        model, num.scheme, initial, time_limit, num.dt, num.max_steps, num.domain_radius
+    )
     out["evaluations"] = out["steps"] * (1 if num.scheme == "seed" else 4)
     return out

@@ -48,11 +48,17 @@ class Problem:
         self.space: DesignSpace = design.space
         self.target = np.ascontiguousarray(target, dtype=float)
         self.evaluations = 0
+        self.last_pruned = np.zeros(0, dtype=bool)
 
-    def evaluate(self, designs: np.ndarray) -> np.ndarray:
-        """Costs (n,) of designs (n, d)."""
+    def evaluate(self, designs: np.ndarray, bound: float | None = None) -> np.ndarray:
+        """Costs (n,) of designs (n, d).
+
+        ``bound`` lets an objective drop designs early whose cost exceeds it (see
+        :class:`FullModelProblem`); ``self.last_pruned`` (n,) marks them.
+        """
         designs = np.atleast_2d(np.asarray(designs, dtype=float))
         self.evaluations += designs.shape[0]
+        self.last_pruned = np.zeros(designs.shape[0], dtype=bool)
         return self._costs(designs)
 
     def _costs(self, designs: np.ndarray) -> np.ndarray:
@@ -118,14 +124,23 @@ class FullModelProblem(Problem):
     """The time-stepped model of the design's scenario and scheme.
 
     Parameters of the arm, the extrusion and a single ``bed.pixel_charge`` are applied
-    directly to the initial states and the pixel array; any other parameter goes through
-    a validated scenario per design. A droplet that does not land counts with its last
-    position, so such designs score badly rather than vanish.
+    directly to the initial states and the field factor, so a whole batch of designs is
+    integrated in one kernel call; any other parameter goes through a validated scenario
+    per design. A droplet that does not land counts with its last position, so such
+    designs score badly rather than vanish.
+
+    With a ``bound`` (see :meth:`evaluate`), droplets are integrated in stages of growing
+    size, spread evenly over the release order (1/32, 1/32, 1/16, 1/8, 1/4, 1/2 of them),
+    and a design is dropped as soon as its partial cost exceeds the bound: the partial
+    sum over some droplets is a lower bound of Pi, so such a design cannot rank below
+    the bound. Designs that are not dropped get exactly the cost of a one-pass evaluation.
     """
+
+    STAGES = (1, 1, 2, 4, 8, 16)  # in 32ths of the droplets
 
     def __init__(self, design: Design, target: np.ndarray, threads: int | None = None) -> None:
         super().__init__(design, target)
-        from robotprint.physics.model import pack
+        from robotprint.physics.model import charge_scale, pack
 
         self.threads = threads
         sc = design.scenario
@@ -135,6 +150,86 @@ class FullModelProblem(Problem):
         self.params, self.pixels = pack(sc)
         self.times = sc.release_times()
         self.time_limit = sc.end_time() - self.times
+        self.denominator = float(np.linalg.norm(self.target, axis=1).sum())
+        self.charge_column = (self.space.names.index("bed.pixel_charge")
+                              if "bed.pixel_charge" in self.space.names else None)
+        from robotprint.materials import droplet_properties
+
+        props = droplet_properties(sc.droplet, sc.material)
+        self.charge_over_mass = props.charge / props.mass
+        self.default_factor = self.params[_q_over_m()]
+        self.reference_scale = charge_scale(sc)
+        self.order = self._stage_order(self.times.size)
+
+    @staticmethod
+    def _stage_order(count: int) -> list[np.ndarray]:
+        """Droplet indices of each stage: bit-reversed residues mod 32, so every stage
+        samples the whole print evenly."""
+        key = np.array([int(f"{i % 32:05b}"[::-1], 2) for i in range(count)])
+        order = np.argsort(key * count + np.arange(count), kind="stable")
+        edges = np.cumsum([0, *FullModelProblem.STAGES]) * count // 32
+        return [order[a:b] for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+    def evaluate(self, designs: np.ndarray, bound: float | None = None) -> np.ndarray:
+        """Costs (n,) of designs (n, d).
+
+        With ``bound``, a design whose cost exceeds it may be dropped early; its entry is
+        then a lower bound of its cost, above ``bound``, and ``self.last_pruned`` marks it.
+        """
+        designs = np.atleast_2d(np.asarray(designs, dtype=float))
+        self.evaluations += designs.shape[0]
+        if not self.fast:
+            self.last_pruned = np.zeros(designs.shape[0], dtype=bool)
+            return np.array([cost(self.landing(x), self.target) for x in designs])
+        return self._batch_costs(designs, bound)
+
+    def _costs(self, designs: np.ndarray) -> np.ndarray:
+        return self._batch_costs(designs, None)
+
+    def _batch_costs(self, designs: np.ndarray, bound: float | None) -> np.ndarray:
+        from robotprint.forward import run_kernel
+
+        n = designs.shape[0]
+        initial, factors = self.initial_states(designs)
+        distance = np.zeros((n, self.times.size))
+        alive = np.ones(n, dtype=bool)
+        stages = self.order if bound is not None else [np.arange(self.times.size)]
+        for index in stages:
+            live = np.flatnonzero(alive)
+            if live.size == 0:
+                break
+            out = run_kernel(
+                self.design.scenario, initial[live][:, index].reshape(-1, 7),
+                np.tile(self.time_limit[index], live.size), self.params, self.pixels,
+                threads=self.threads, field_factor=np.repeat(factors[live], index.size))
+            landing = out["final"][:, :3].reshape(live.size, index.size, 3)
+            distance[live[:, None], index[None, :]] = np.linalg.norm(
+                self.target[index] - landing, axis=-1)
+            if bound is not None:
+                partial = distance[live].sum(axis=1) / self.denominator
+                alive[live[partial > bound]] = False
+        self.last_pruned = ~alive
+        return distance.sum(axis=1) / self.denominator
+
+    def initial_states(self, designs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Initial states (n, N, 7) and field factors (n,) of designs (n, d)."""
+        from robotprint.kinematics import dispenser_state
+
+        sc = self.design.scenario
+        base, lengths, angles, rates, extrusion = self.kinematic_arrays(designs)
+        n = designs.shape[0]
+        initial = np.empty((n, self.times.size, 7))
+        for j in range(n):
+            arm = SimpleNamespace(base=base[j], link_lengths=lengths[j],
+                                  initial_angles=angles[j], rates=rates[j])
+            position, velocity = dispenser_state(arm, self.times)
+            initial[j, :, :3] = position
+            initial[j, :, 3:6] = velocity + extrusion[j]
+        initial[:, :, 6] = sc.droplet.initial_temperature
+        factors = np.full(n, self.default_factor)
+        if self.charge_column is not None and sc.physics.electric == "coulomb":
+            factors = self.charge_over_mass * designs[:, self.charge_column]
+        return initial, factors
 
     def landing(self, design: np.ndarray) -> np.ndarray:
         """Landing points (N, 3) m by time stepping."""
@@ -142,44 +237,23 @@ class FullModelProblem(Problem):
 
     def outcome(self, design: np.ndarray) -> dict[str, Any]:
         """The integrator's raw output for one design (see :func:`robotprint.forward.integrate`)."""
-        from robotprint.forward import initial_states, run_kernel
+        from robotprint.forward import initial_states, integrate, run_kernel
 
         design = np.asarray(design, dtype=float)
-        sc = self.design.scenario
         if not self.fast:
-            from robotprint.forward import integrate
-
-            case = self.space.apply(sc, design)
+            case = self.space.apply(self.design.scenario, design)
             times, initial = initial_states(case)
             return integrate(case, initial, case.end_time() - times, threads=self.threads)
-        base, lengths, angles, rates, extrusion = (
-            a[0] for a in self.kinematic_arrays(design[None]))
-        arm = SimpleNamespace(base=base, link_lengths=lengths, initial_angles=angles,
-                              rates=rates)
-        from robotprint.kinematics import dispenser_state
+        initial, factors = self.initial_states(design[None])
+        return run_kernel(self.design.scenario, initial[0], self.time_limit, self.params,
+                          self.pixels, threads=self.threads,
+                          field_factor=np.full(self.times.size, factors[0]))
 
-        position, velocity = dispenser_state(arm, self.times)
-        initial = np.empty((self.times.size, 7))
-        initial[:, :3], initial[:, 3:6] = position, velocity + extrusion
-        initial[:, 6] = sc.droplet.initial_temperature
-        pixels = self.pixels
-        if "bed.pixel_charge" in self.space.names:
-            charge = design[self.space.names.index("bed.pixel_charge")]
-            pixels = self._pixels_for(charge)
-        return run_kernel(sc, initial, self.time_limit, self.params, pixels,
-                          threads=self.threads)
 
-    def _pixels_for(self, charge: float) -> np.ndarray:
-        from robotprint.physics.coulomb import EPSILON_0
+def _q_over_m() -> int:
+    from robotprint.physics.layout import Q_OVER_M
 
-        sc = self.design.scenario
-        positions = sc.pixel_positions()
-        if sc.bed.pixel_mask is not None:
-            positions = positions[np.asarray(sc.bed.pixel_mask, dtype=bool).ravel(order="F")]
-        pixels = np.empty((4, positions.shape[0]))
-        pixels[:3] = positions.T
-        pixels[3] = charge / (4 * np.pi * EPSILON_0)
-        return pixels
+    return Q_OVER_M
 
 
 def make_problem(design: Design, target: np.ndarray, threads: int | None = None) -> Problem:

@@ -36,15 +36,13 @@ DP_A = np.array(
     ]
 )
 DP_B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84])
-DP_E = np.array(
-    [71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40]
-)
+DP_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
 
 ORDERS = {"rk4": 4, "dopri5": 5}
 
 
 @njit(cache=True, error_model="numpy")
-def _step(state, h, a, b, k, params, pixels, work, tmp, out):
+def _step(state, h, a, b, k, factor, params, pixels, work, tmp, out):
     """One explicit RK step of size h from ``state``; k[0] must hold f(state).
 
     Writes the new state into ``out`` and the stages into k[1:].
@@ -56,7 +54,7 @@ def _step(state, h, a, b, k, params, pixels, work, tmp, out):
             for m in range(s):
                 acc += a[s, m] * k[m, j]
             tmp[j] = state[j] + h * acc
-        rates(tmp, params, pixels, work, k[s])
+        rates(tmp, factor, params, pixels, work, k[s])
     for j in range(STATE_SIZE):
         acc = 0.0
         for m in range(stages):
@@ -66,7 +64,7 @@ def _step(state, h, a, b, k, params, pixels, work, tmp, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _land(state, h, a, b, k, params, pixels, work, tmp, out):
+def _land(state, h, a, b, k, factor, params, pixels, work, tmp, out):
     """Retake the step from ``state`` with the size that ends on y = 0.
 
     On entry ``out`` holds the full step (y <= 0). Returns (sigma, evaluations) and
@@ -78,7 +76,7 @@ def _land(state, h, a, b, k, params, pixels, work, tmp, out):
     evals = 0
     used = sigma
     for _ in range(60):
-        evals += _step(state, sigma, a, b, k, params, pixels, work, tmp, out)
+        evals += _step(state, sigma, a, b, k, factor, params, pixels, work, tmp, out)
         used = sigma
         g = out[1]
         if g > 0.0:
@@ -97,23 +95,93 @@ def _land(state, h, a, b, k, params, pixels, work, tmp, out):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def run_rk4(initial, time_limit, dt, tolerance, max_steps, params, pixels, record_interval,
-            samples, sample_count, final, flight_time, status, steps, evaluations):
+def run_rk4(
+    initial,
+    time_limit,
+    field_factor,
+    dt,
+    tolerance,
+    max_steps,
+    params,
+    pixels,
+    record_interval,
+    samples,
+    sample_count,
+    final,
+    flight_time,
+    status,
+    steps,
+    evaluations,
+):
     """Integrate every droplet with classical RK4 at the fixed step ``dt``."""
     for i in prange(initial.shape[0]):
-        _drive(i, False, RK4_A, RK4_B, initial, time_limit, dt, tolerance, max_steps, params,
-               pixels, record_interval, samples, sample_count, final, flight_time, status, steps,
-               evaluations)
+        _drive(
+            i,
+            False,
+            RK4_A,
+            RK4_B,
+            initial,
+            time_limit,
+            field_factor,
+            dt,
+            tolerance,
+            max_steps,
+            params,
+            pixels,
+            record_interval,
+            samples,
+            sample_count,
+            final,
+            flight_time,
+            status,
+            steps,
+            evaluations,
+        )
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def run_dopri5(initial, time_limit, dt, tolerance, max_steps, params, pixels, record_interval,
-               samples, sample_count, final, flight_time, status, steps, evaluations):
+def run_dopri5(
+    initial,
+    time_limit,
+    field_factor,
+    dt,
+    tolerance,
+    max_steps,
+    params,
+    pixels,
+    record_interval,
+    samples,
+    sample_count,
+    final,
+    flight_time,
+    status,
+    steps,
+    evaluations,
+):
     """Integrate every droplet with adaptive Dormand-Prince 5(4)."""
     for i in prange(initial.shape[0]):
-        _drive(i, True, DP_A, DP_B, initial, time_limit, dt, tolerance, max_steps, params,
-               pixels, record_interval, samples, sample_count, final, flight_time, status, steps,
-               evaluations)
+        _drive(
+            i,
+            True,
+            DP_A,
+            DP_B,
+            initial,
+            time_limit,
+            field_factor,
+            dt,
+            tolerance,
+            max_steps,
+            params,
+            pixels,
+            record_interval,
+            samples,
+            sample_count,
+            final,
+            flight_time,
+            status,
+            steps,
+            evaluations,
+        )
 
 
 @njit(cache=True, error_model="numpy")
@@ -134,9 +202,28 @@ def _error_norm(state, new, k, h, tolerance):
 
 
 @njit(cache=True, error_model="numpy")
-def _drive(i, adaptive, a, b, initial, time_limit, dt, tolerance, max_steps, params, pixels,
-           record_interval, samples, sample_count, final, flight_time, status, steps,
-           evaluations):
+def _drive(
+    i,
+    adaptive,
+    a,
+    b,
+    initial,
+    time_limit,
+    field_factor,
+    dt,
+    tolerance,
+    max_steps,
+    params,
+    pixels,
+    record_interval,
+    samples,
+    sample_count,
+    final,
+    flight_time,
+    status,
+    steps,
+    evaluations,
+):
     work = np.empty((3, pixels.shape[1]))
     stages = b.shape[0] + (1 if adaptive else 0)
     k = np.empty((stages, STATE_SIZE))
@@ -144,6 +231,7 @@ def _drive(i, adaptive, a, b, initial, time_limit, dt, tolerance, max_steps, par
     new = np.empty(STATE_SIZE)
     state = initial[i].copy()
     limit = time_limit[i]
+    factor = field_factor[i]
     tau = 0.0
     h = dt
     n = 0
@@ -151,13 +239,14 @@ def _drive(i, adaptive, a, b, initial, time_limit, dt, tolerance, max_steps, par
     count = 0
     code = NOT_LANDED
     if record_interval > 0.0:
-        count = record_samples(state, state, state[3:6], state[3:6], 0.0, 0.0, record_interval,
-                               samples[i], count)
+        count = record_samples(
+            state, state, state[3:6], state[3:6], 0.0, 0.0, record_interval, samples[i], count
+        )
     if state[1] <= 0.0:
         state[1] = 0.0
         code = RELEASED_BELOW_BED
     else:
-        rates(state, params, pixels, work, k[0])
+        rates(state, factor, params, pixels, work, k[0])
         evals += 1
         while True:
             if tau >= limit * (1.0 - 1e-15):
@@ -168,9 +257,9 @@ def _drive(i, adaptive, a, b, initial, time_limit, dt, tolerance, max_steps, par
                 break
             last = tau + h >= limit
             step = limit - tau if last else h
-            evals += _step(state, step, a, b, k, params, pixels, work, tmp, new)
+            evals += _step(state, step, a, b, k, factor, params, pixels, work, tmp, new)
             if adaptive:
-                rates(new, params, pixels, work, k[stages - 1])
+                rates(new, factor, params, pixels, work, k[stages - 1])
                 evals += 1
                 err = _error_norm(state, new, k, step, tolerance)
                 if not np.isfinite(err):
@@ -179,14 +268,14 @@ def _drive(i, adaptive, a, b, initial, time_limit, dt, tolerance, max_steps, par
                         code = FAILED
                         break
                     continue
-                factor = min(5.0, max(0.2, 0.9 * err ** -0.2)) if err > 0.0 else 5.0
+                growth = min(5.0, max(0.2, 0.9 * err**-0.2)) if err > 0.0 else 5.0
                 if err > 1.0:
-                    h = step * min(1.0, factor)
+                    h = step * min(1.0, growth)
                     if h < 1e-14 * max(tau, 1e-3):
                         code = FAILED
                         break
                     continue
-                h = step * factor
+                h = step * growth
             finite = True
             for j in range(STATE_SIZE):
                 if not np.isfinite(new[j]):
@@ -196,24 +285,42 @@ def _drive(i, adaptive, a, b, initial, time_limit, dt, tolerance, max_steps, par
                 break
             n += 1
             if new[1] <= 0.0:
-                sigma, extra = _land(state, step, a, b, k, params, pixels, work, tmp, new)
+                sigma, extra = _land(state, step, a, b, k, factor, params, pixels, work, tmp, new)
                 evals += extra
                 if record_interval > 0.0:
-                    count = record_samples(state, new, state[3:6], new[3:6], tau, tau + sigma,
-                                           record_interval, samples[i], count)
+                    count = record_samples(
+                        state,
+                        new,
+                        state[3:6],
+                        new[3:6],
+                        tau,
+                        tau + sigma,
+                        record_interval,
+                        samples[i],
+                        count,
+                    )
                 tau += sigma
                 state[:] = new
                 code = LANDED
                 break
             if record_interval > 0.0:
-                count = record_samples(state, new, state[3:6], new[3:6], tau, tau + step,
-                                       record_interval, samples[i], count)
+                count = record_samples(
+                    state,
+                    new,
+                    state[3:6],
+                    new[3:6],
+                    tau,
+                    tau + step,
+                    record_interval,
+                    samples[i],
+                    count,
+                )
             tau = limit if last else tau + step
             state[:] = new
             if adaptive:
                 k[0] = k[stages - 1]
             else:
-                rates(state, params, pixels, work, k[0])
+                rates(state, factor, params, pixels, work, k[0])
                 evals += 1
             if state[0] ** 2 + state[1] ** 2 + state[2] ** 2 > params[DOMAIN_R2]:
                 code = LEFT_DOMAIN

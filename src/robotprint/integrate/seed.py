@@ -34,6 +34,7 @@ BLOCK = 128
 def run(
     initial: np.ndarray,
     time_limit: np.ndarray,
+    field_factor: np.ndarray,
     dt: float,
     tolerance: float,
     max_steps: int,
@@ -52,9 +53,25 @@ def run(
     n_drops = initial.shape[0]
     n_blocks = (n_drops + BLOCK - 1) // BLOCK
     for blk in prange(n_blocks):
-        _run_block(blk * BLOCK, min(n_drops, (blk + 1) * BLOCK), initial, time_limit, dt,
-                   max_steps, params, pixels, record_interval, samples, sample_count, final,
-                   flight_time, status, steps, evaluations)
+        _run_block(
+            blk * BLOCK,
+            min(n_drops, (blk + 1) * BLOCK),
+            initial,
+            time_limit,
+            field_factor,
+            dt,
+            max_steps,
+            params,
+            pixels,
+            record_interval,
+            samples,
+            sample_count,
+            final,
+            flight_time,
+            status,
+            steps,
+            evaluations,
+        )
 
 
 @njit(cache=True, error_model="numpy")
@@ -67,11 +84,29 @@ def _finish(i, state, n, dt, code, final, flight_time, status, steps, evaluation
 
 
 @njit(cache=True, error_model="numpy")
-def _run_block(lo, hi, initial, time_limit, dt, max_steps, params, pixels, record_interval,
-               samples, sample_count, final, flight_time, status, steps, evaluations):
+def _run_block(
+    lo,
+    hi,
+    initial,
+    time_limit,
+    field_factor,
+    dt,
+    max_steps,
+    params,
+    pixels,
+    record_interval,
+    samples,
+    sample_count,
+    final,
+    flight_time,
+    status,
+    steps,
+    evaluations,
+):
     size = hi - lo
     index = np.empty(size, dtype=np.int64)  # droplet held in each active slot
     limit = np.empty(size, dtype=np.int64)
+    factor = np.empty(size)
     states = np.empty((size, STATE_SIZE))
     x = np.empty(size)
     y = np.empty(size)
@@ -86,16 +121,19 @@ def _run_block(lo, hi, initial, time_limit, dt, max_steps, params, pixels, recor
         state = initial[i].copy()
         count = 0
         if record_interval > 0.0:
-            count = record_samples(state, state, state[3:6], state[3:6], 0.0, 0.0,
-                                   record_interval, samples[i], 0)
+            count = record_samples(
+                state, state, state[3:6], state[3:6], 0.0, 0.0, record_interval, samples[i], 0
+            )
         sample_count[i] = count
         if state[1] <= 0.0:
             state[1] = 0.0
-            _finish(i, state, 0, dt, RELEASED_BELOW_BED, final, flight_time, status, steps,
-                    evaluations)
+            _finish(
+                i, state, 0, dt, RELEASED_BELOW_BED, final, flight_time, status, steps, evaluations
+            )
             continue
         index[active] = i
         limit[active] = int(round(time_limit[i] / dt))
+        factor[active] = field_factor[i]
         states[active] = state
         active += 1
     n = 0
@@ -113,11 +151,22 @@ def _run_block(lo, hi, initial, time_limit, dt, max_steps, params, pixels, recor
             elif n >= max_steps:
                 code = FAILED
             if code >= 0:
-                _finish(index[slot], states[slot], n, dt, code, final, flight_time, status,
-                        steps, evaluations)
+                _finish(
+                    index[slot],
+                    states[slot],
+                    n,
+                    dt,
+                    code,
+                    final,
+                    flight_time,
+                    status,
+                    steps,
+                    evaluations,
+                )
                 active -= 1
                 index[slot] = index[active]
                 limit[slot] = limit[active]
+                factor[slot] = factor[active]
                 states[slot] = states[active]
             else:
                 slot += 1
@@ -135,7 +184,7 @@ def _run_block(lo, hi, initial, time_limit, dt, max_steps, params, pixels, recor
         while slot < active:
             i = index[slot]
             state = states[slot]
-            rates_given_field(state, ex[slot], ey[slot], ez[slot], params, der)
+            rates_given_field(state, ex[slot], ey[slot], ez[slot], factor[slot], params, der)
             old[:] = state
             finite = True
             for j in range(STATE_SIZE):
@@ -148,17 +197,36 @@ def _run_block(lo, hi, initial, time_limit, dt, max_steps, params, pixels, recor
                 code = FAILED
             else:
                 if record_interval > 0.0:
-                    sample_count[i] = record_samples(old, state, old[3:6], state[3:6], n * dt,
-                                                     (n + 1) * dt, record_interval, samples[i],
-                                                     sample_count[i])
+                    sample_count[i] = record_samples(
+                        old,
+                        state,
+                        old[3:6],
+                        state[3:6],
+                        n * dt,
+                        (n + 1) * dt,
+                        record_interval,
+                        samples[i],
+                        sample_count[i],
+                    )
                 if state[0] ** 2 + state[1] ** 2 + state[2] ** 2 > params[DOMAIN_R2]:
                     code = LEFT_DOMAIN
             if code >= 0:
-                _finish(i, state, n + (1 if code == LEFT_DOMAIN else 0), dt, code, final,
-                        flight_time, status, steps, evaluations)
+                _finish(
+                    i,
+                    state,
+                    n + (1 if code == LEFT_DOMAIN else 0),
+                    dt,
+                    code,
+                    final,
+                    flight_time,
+                    status,
+                    steps,
+                    evaluations,
+                )
                 active -= 1
                 index[slot] = index[active]
                 limit[slot] = limit[active]
+                factor[slot] = factor[active]
                 states[slot] = states[active]
                 ex[slot] = ex[active]
                 ey[slot] = ey[active]

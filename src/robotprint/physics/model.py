@@ -61,8 +61,11 @@ def pack(scenario: Any, field_on: bool = True) -> tuple[np.ndarray, np.ndarray]:
     Returns
     -------
     params : (SIZE,) float64
+        ``params[Q_OVER_M]`` is the field factor: droplet charge over mass times
+        :func:`charge_scale`.
     pixels : (4, P) float64
-        Only pixels with a non-zero charge, in the order of ``scenario.pixel_positions()``.
+        The pixels that are on (:func:`pixel_array`), in the order of
+        ``scenario.pixel_positions()``.
     """
     phys = scenario.physics
     props = droplet_properties(scenario.droplet, scenario.material)
@@ -72,7 +75,7 @@ def pack(scenario: Any, field_on: bool = True) -> tuple[np.ndarray, np.ndarray]:
         p[GX:GZ + 1] = scenario.fields.gravity
     electric = field_on and phys.electric == "coulomb"
     p[ELECTRIC] = float(electric)
-    p[Q_OVER_M] = props.charge / props.mass if electric else 0.0
+    p[Q_OVER_M] = props.charge / props.mass * charge_scale(scenario) if electric else 0.0
     p[DRAG_LAW] = BUILTIN["drag"].get(phys.drag, 0)
     air = scenario.air
     p[RHO_AIR], p[MU_AIR] = air.density, air.viscosity
@@ -100,12 +103,29 @@ def pack(scenario: Any, field_on: bool = True) -> tuple[np.ndarray, np.ndarray]:
     return p, pixel_array(scenario) if electric else np.zeros((4, 0))
 
 
+def charge_scale(scenario: Any) -> float:
+    """The bed's charge scale, C: ``bed.pixel_charge`` when it is one number, else 1.
+
+    The pixel array holds charges relative to this scale, so that a design can change a
+    uniform pixel charge through the field factor alone.
+    """
+    charge = scenario.bed.pixel_charge
+    return 1.0 if isinstance(charge, list) else float(charge)
+
+
 def pixel_array(scenario: Any) -> np.ndarray:
-    """Charged pixels as (4, P): x, y, z (m) and q_p / (4 pi eps) (V m)."""
+    """Pixels that are on, as (4, P): x, y, z (m) and q_p / (4 pi eps) relative to
+    :func:`charge_scale` (V m/C; 1/(4 pi eps) for a uniform charge)."""
     positions = scenario.pixel_positions()
-    charges = scenario.pixel_charges()
-    on = charges != 0.0
-    out = np.empty((4, int(on.sum())))
-    out[:3] = positions[on].T
-    out[3] = charges[on] / (4.0 * math.pi * EPSILON_0)
+    n = scenario.bed.pixels
+    mask = (np.ones(n * n, dtype=bool) if scenario.bed.pixel_mask is None
+            else np.asarray(scenario.bed.pixel_mask, dtype=bool).ravel(order="F"))
+    if isinstance(scenario.bed.pixel_charge, list):
+        weights = scenario.pixel_charges()
+        mask &= weights != 0.0
+    else:
+        weights = np.ones(n * n)
+    out = np.empty((4, int(mask.sum())))
+    out[:3] = positions[mask].T
+    out[3] = weights[mask] / (4.0 * math.pi * EPSILON_0)
     return np.ascontiguousarray(out)
