@@ -159,6 +159,11 @@ def optimize(
     refine: Annotated[bool | None, typer.Option(
         "--refine/--no-refine", help="refine the best designs by least squares")] = None,
     optimizer: Annotated[str, typer.Option(help="ga | cma | de")] = "ga",
+    executor: Annotated[str, typer.Option(
+        help="where designs are evaluated: serial | threads | processes | dask")] = "threads",
+    workers: Annotated[int | None, typer.Option(help="workers (default: all cores)")] = None,
+    dask_scheduler: Annotated[str | None, typer.Option(
+        help="address of a running Dask scheduler (default: a LocalCluster)")] = None,
     overrides: SetOption = None,
 ) -> None:
     """Inverse design: find the parameters that print a target pattern."""
@@ -175,6 +180,12 @@ def optimize(
         points = load_target(target, loaded.scenario.release_times().size)
         if optimizer not in ("ga", "cma", "de"):
             raise InputError(f"--optimizer: '{optimizer}' is not ga | cma | de")
+        from robotprint.parallel import EXECUTORS
+
+        if executor not in EXECUTORS:
+            raise InputError(f"--executor: '{executor}' is not {' | '.join(EXECUTORS)}")
+        if workers is not None and workers < 1:
+            raise InputError(f"--workers: must be at least 1 (got {workers})")
         if out.exists() and not out.is_dir():
             raise InputError(f"--out: '{out}' exists and is not a folder")
     except InputError as exc:
@@ -184,7 +195,8 @@ def optimize(
 
     try:
         result = run(loaded, points, seed=seed, out=out, resume=resume, optimizer=optimizer,
-                     progress=True)
+                     progress=True, executor=executor, workers=workers,
+                     scheduler=dask_scheduler)
     except InputError as exc:
         _fail(str(exc))
         return
@@ -192,7 +204,8 @@ def optimize(
     typer.echo(f"best: {values}")
     typer.echo(f"cost Pi = {result.cost:.3e} "
                f"(before refinement {result.cost_before_refinement:.3e}); "
-               f"{result.evaluations} evaluations; wrote {out}/")
+               f"{result.evaluations} evaluations in {result.wall_time:.2f} s "
+               f"({result.designs_per_second:.0f} designs/s, {executor}); wrote {out}/")
 
 
 @app.command()

@@ -189,6 +189,9 @@ class Numerics(_Section):
         100.0, description="a droplet farther than this from the origin has left the domain, m"
     )
     max_steps: int = Field(200_000, ge=10, description="steps one droplet may take")
+    field_precision: Literal["double", "single"] = Field(
+        "double", description="seed scheme: sum the pixel field in double or single "
+        "precision (single: ~1e-7 relative field error, ~2.5x faster field)")
 
     @model_validator(mode="after")
     def _at_least_one_droplet(self) -> Numerics:

@@ -8,6 +8,8 @@
    Phi per component (uniform in ``ga.mating_range``; beyond [0, 1] it mutates, Remark 1;
    children are then clipped to the original bounds).
 5. Fill the population with S - P - C fresh random strings from the current box.
+   With ``ga.prune`` a string is dropped as soon as its partial cost exceeds the worst
+   parent's (it cannot become a parent), which leaves every choice of the GA unchanged.
 6. Repeat until the best cost is below TOL or G generations have been evaluated.
 Option: every ``restart_every`` generations, rescale the box around the best string
 (half-width times ``restart_shrink``, clipped to the original bounds).
@@ -35,7 +37,7 @@ from robotprint.design.problem import Problem
 from robotprint.errors import InputError
 
 HISTORY_COLUMNS = ("generation", "best", "mean_parents", "mean_population", "evaluations",
-                   "wall_time")
+                   "pruned", "wall_time")
 
 
 @dataclass
@@ -133,7 +135,10 @@ def run_ga(
             on_generation(state)
     while state.generation < settings.generations and state.costs[0] >= settings.tolerance:
         population = _breed(state, parents, children, size, settings, rng, space)
-        fresh = problem.evaluate(population[parents:])
+        # a string costlier than the worst parent cannot become a parent
+        bound = float(state.costs[parents - 1]) if settings.prune else None
+        fresh = problem.evaluate(population[parents:], bound=bound)
+        pruned = int(np.sum(problem.last_pruned))
         costs = np.concatenate([state.costs[:parents], fresh])
         state = _ranked(GAState(state.generation + 1, population, costs, state.lower,
                                 state.upper, {}, state.evaluations + fresh.size, state.history,
@@ -143,7 +148,7 @@ def run_ga(
             best = state.population[0]
             state.lower = np.maximum(space.lower, best - half)
             state.upper = np.minimum(space.upper, best + half)
-        _record(state, parents, start, rng)
+        _record(state, parents, start, rng, pruned)
         _save(state, checkpoint, digest)
         if on_generation:
             on_generation(state)
@@ -158,13 +163,15 @@ def _ranked(state: GAState) -> GAState:
     return state
 
 
-def _record(state: GAState, parents: int, start: float, rng: np.random.Generator) -> None:
+def _record(state: GAState, parents: int, start: float, rng: np.random.Generator,
+            pruned: int = 0) -> None:
     h = state.history
     h["generation"].append(state.generation)
     h["best"].append(float(state.costs[0]))
     h["mean_parents"].append(float(np.mean(state.costs[:parents])))
     h["mean_population"].append(float(np.mean(state.costs)))
     h["evaluations"].append(state.evaluations)
+    h["pruned"].append(pruned)
     h["wall_time"].append(time.perf_counter() - start)
     state.best_of_generation.append([float(c) for c in state.costs[:4]])
     state.rng_state = rng.bit_generator.state

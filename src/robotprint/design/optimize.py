@@ -58,6 +58,8 @@ class OptimizeResult:
     evaluations: int
     problem: Problem
     top_history: np.ndarray | None = None
+    wall_time: float = 0.0
+    designs_per_second: float = 0.0
 
 
 def optimize(
@@ -71,6 +73,9 @@ def optimize(
     progress: bool = False,
     threads: int | None = None,
     ga: dict[str, Any] | None = None,
+    executor: str | Any = "threads",
+    workers: int | None = None,
+    scheduler: str | None = None,
 ) -> OptimizeResult:
     """Find the designs that print a target pattern.
 
@@ -93,6 +98,12 @@ def optimize(
         Threads for the full model's kernels.
     ga : dict, optional
         Overrides of GA settings (population, parents, generations, tolerance, ...).
+    executor : {"serial", "threads", "processes", "dask"} or robotprint.parallel.Executor
+        Where batches of designs are evaluated (the result does not depend on it).
+    workers : int, optional
+        Workers of the executor (default: all local cores).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``executor="dask"``); a LocalCluster if absent.
     """
     from robotprint.io import load_target
 
@@ -108,7 +119,26 @@ def optimize(
         raise InputError(f"target: has {points.shape[0]} droplets, the design releases {count}")
     if optimizer not in ("ga", "cma", "de"):
         raise InputError(f"--optimizer: '{optimizer}' is not ga | cma | de")
-    problem = make_problem(design, points, threads=threads)
+    from robotprint.parallel import Executor, make_executor
+
+    own_executor = not isinstance(executor, Executor)
+    pool = make_executor(executor, workers, scheduler) if own_executor else executor
+    try:
+        return _optimize(design, points, seed, out, resume, optimizer, progress, threads, pool)
+    finally:
+        if own_executor:
+            pool.close()
+
+
+def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | None,
+              resume: bool, optimizer: str, progress: bool, threads: int | None,
+              pool: Any) -> OptimizeResult:
+    import time
+
+    from robotprint.parallel import Distributed
+
+    start = time.perf_counter()
+    problem = Distributed(make_problem(design, points, threads=threads), pool)
     settings = design.spec.ga
     digest = hashlib.sha256(
         (design.digest() + hashlib.sha256(points.tobytes()).hexdigest() + f"{seed}"
@@ -119,7 +149,9 @@ def optimize(
     history: dict[str, np.ndarray] = {}
     top_history = None
     if optimizer == "ga":
-        bar = _progress(settings.generations, progress)
+        total = settings.population + (settings.generations - 1) * (
+            settings.population - settings.parents)
+        bar = _progress(total, progress)
         result = run_ga(problem, settings, seed,
                         checkpoint=folder / "checkpoint.json" if folder else None,
                         resume=resume, digest=digest, on_generation=bar)
@@ -145,10 +177,12 @@ def optimize(
         candidate_costs = np.concatenate([costs, [r.cost_after for r in refinements]])
     order = distinct(candidates, candidate_costs, 10, design.space.width, separation=1e-9)
     top = [(design.space.as_dict(candidates[i]), float(candidate_costs[i])) for i in order]
+    wall = time.perf_counter() - start
     outcome = OptimizeResult(design=top[0][0], cost=top[0][1], cost_before_refinement=cost_ga,
                              top=top, history=history, refinements=refinements,
-                             evaluations=problem.evaluations, problem=problem,
-                             top_history=top_history)
+                             evaluations=problem.evaluations, problem=problem.problem,
+                             top_history=top_history, wall_time=wall,
+                             designs_per_second=problem.evaluations / wall if wall > 0 else 0.0)
     if folder is not None:
         write_outputs(outcome, design, seed, optimizer, folder)
     return outcome
@@ -159,11 +193,11 @@ def _progress(total: int, enabled: bool):
         return None
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc="generations", unit="gen")
+    bar = tqdm(total=total, desc="evaluations", unit="design")
 
     def update(state) -> None:
-        bar.n = state.generation
-        bar.set_postfix(best=f"{state.costs[0]:.3e}", evaluations=state.evaluations)
+        bar.n = state.evaluations
+        bar.set_postfix(generation=state.generation, best=f"{state.costs[0]:.3e}")
         bar.refresh()
 
     update.close = bar.close  # type: ignore[attr-defined]
@@ -197,7 +231,7 @@ def write_outputs(result: OptimizeResult, design: Design, seed: int, optimizer: 
         rows = [",".join(HISTORY_COLUMNS)]
         for i in range(len(result.history["generation"])):
             rows.append(",".join(repr(float(result.history[c][i])) if c not in (
-                "generation", "evaluations") else str(int(result.history[c][i]))
+                "generation", "evaluations", "pruned") else str(int(result.history[c][i]))
                 for c in HISTORY_COLUMNS))
         atomic.write_text(folder / "history.csv", "\n".join(rows) + "\n")
         plots.save(plots.convergence(result.history, title=f"{design.spec.name}: GA "

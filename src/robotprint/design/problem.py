@@ -148,6 +148,12 @@ class FullModelProblem(Problem):
                         for n in self.space.names)
         self.fast = self.fast and not isinstance(sc.bed.pixel_charge, list)
         self.params, self.pixels = pack(sc)
+        from robotprint.physics import layout
+
+        # temperatures do not enter the cost (the thermal model is one-way coupled)
+        for index in (layout.CONVECTION, layout.RADIATION, layout.DRAG_HEAT,
+                      layout.SURFACE_OVER_MC):
+            self.params[index] = 0.0
         self.times = sc.release_times()
         self.time_limit = sc.end_time() - self.times
         self.denominator = float(np.linalg.norm(self.target, axis=1).sum())

@@ -68,6 +68,10 @@ class GASettings(_Table):
                                   description="box half-width factor at each restart")
     mating_range: tuple[float, float] = Field(
         (0.0, 1.0), description="Phi is uniform in this range; beyond [0, 1] it mutates")
+    prune: bool = Field(
+        False, description="full model: stop evaluating a string once its partial cost "
+        "shows it cannot become a parent (the GA's choices are unchanged; mean_population "
+        "then counts such strings at their partial cost, a lower bound)")
 
     @model_validator(mode="after")
     def _sizes_fit(self) -> GASettings:

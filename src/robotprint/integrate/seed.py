@@ -23,8 +23,8 @@ from numba import njit, prange
 from robotprint.engine import STATE_SIZE, rates_given_field
 from robotprint.integrate.recording import record_samples
 from robotprint.integrate.status import FAILED, LANDED, LEFT_DOMAIN, NOT_LANDED, RELEASED_BELOW_BED
-from robotprint.physics.coulomb import field_many
-from robotprint.physics.layout import DOMAIN_R2, ELECTRIC, SOFTENING2
+from robotprint.physics.coulomb import field_many, field_many_single
+from robotprint.physics.layout import DOMAIN_R2, ELECTRIC, FIELD_SINGLE, SOFTENING2
 
 ORDER = 1
 BLOCK = 128
@@ -138,6 +138,7 @@ def _run_block(
         active += 1
     n = 0
     electric = params[ELECTRIC] != 0.0
+    single = params[FIELD_SINGLE] != 0.0
     while active > 0:
         # 1. the seed's checks at the start of step n: out of time, landed (clamp), tired
         slot = 0
@@ -178,7 +179,10 @@ def _run_block(
                 x[s] = states[s, 0]
                 y[s] = states[s, 1]
                 z[s] = states[s, 2]
-            field_many(x, y, z, active, pixels, params[SOFTENING2], ex, ey, ez)
+            if single:
+                field_many_single(x, y, z, active, pixels, params[SOFTENING2], ex, ey, ez)
+            else:
+                field_many(x, y, z, active, pixels, params[SOFTENING2], ex, ey, ez)
         # 3. explicit Euler with the forces at the old state
         slot = 0
         while slot < active:

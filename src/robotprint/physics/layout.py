@@ -26,5 +26,6 @@ THETA_AMB = 33  #: ambient temperature, K
 DRAG_HEAT = 34  #: gamma / C: drag heating is gamma k |u|^2 / C, K s^2/m^2 (zero when off)
 SOFTENING2 = 35  #: squared softening length a^2 of the pixel field, m^2
 DOMAIN_R2 = 36  #: squared domain radius, m^2
-SIZE = 37
+FIELD_SINGLE = 37  #: 1 to sum the pixel field in single precision (seed scheme), else 0
+SIZE = 38
 

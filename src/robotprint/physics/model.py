@@ -25,6 +25,7 @@ from robotprint.physics.layout import (
     DRAG_HEAT,
     DRAG_LAW,
     ELECTRIC,
+    FIELD_SINGLE,
     GRAD_B,
     GX,
     GZ,
@@ -100,6 +101,7 @@ def pack(scenario: Any, field_on: bool = True) -> tuple[np.ndarray, np.ndarray]:
         p[DRAG_HEAT] = scenario.thermal.drag_heating_efficiency / props.heat_capacity
     p[SOFTENING2] = scenario.bed.softening_length**2
     p[DOMAIN_R2] = scenario.numerics.domain_radius**2
+    p[FIELD_SINGLE] = float(scenario.numerics.field_precision == "single")
     return p, pixel_array(scenario) if electric else np.zeros((4, 0))
 
 

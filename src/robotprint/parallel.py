@@ -1,0 +1,220 @@
+"""Executors: where a batch of designs is evaluated.
+
+Every executor takes the same contract as :class:`robotprint.design.problem.Problem`:
+designs (n, d) in, costs (n,) out. A batch is cut into contiguous chunks, one task per
+chunk; each design's cost depends only on the design (droplets and designs are
+integrated independently, sums are taken in a fixed order), so every executor and every
+number of workers gives the same bits.
+
+- ``serial``: this process, one thread.
+- ``threads``: this process, the compiled kernels on all cores (Numba threads).
+- ``processes``: a pool of local processes, one thread each; a worker that dies is
+  replaced and its chunks are run again.
+- ``dask``: a Dask cluster (``pip install robotprint[dask]``): the scheduler at
+  ``scheduler`` or, without one, a ``LocalCluster``; a task lost with its worker is
+  retried by Dask.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robotprint.errors import InputError
+
+EXECUTORS = ("serial", "threads", "processes", "dask")
+
+#: Fault injection for the tests: if this environment variable names a file that does
+#: not exist yet, the first worker task to see it creates the file and kills its process.
+KILL_ONCE = "ROBOTPRINT_TEST_KILL_WORKER_ONCE"
+
+
+def evaluate_chunk(problem: Any, designs: np.ndarray, bound: float | None,
+                   threads: int | None = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Costs and pruned flags of a chunk of designs (runs inside a worker)."""
+    flag = os.environ.get(KILL_ONCE)
+    if flag and not Path(flag).exists():
+        Path(flag).write_text("killed\n")
+        os._exit(17)
+    if threads is not None and hasattr(problem, "threads"):
+        problem.threads = threads
+    costs = problem.evaluate(designs, bound=bound)
+    return costs, problem.last_pruned.copy()
+
+
+def _chunks(n: int, parts: int) -> list[slice]:
+    edges = np.linspace(0, n, min(parts, n) + 1).round().astype(int)
+    return [slice(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+class Executor:
+    """Base executor: evaluates in this process (``threads`` sets the Numba threads)."""
+
+    name = "threads"
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = workers or os.cpu_count() or 1
+        self.tasks = 0
+        self.task_time = 0.0
+
+    def map(self, problem: Any, designs: np.ndarray,
+            bound: float | None) -> tuple[np.ndarray, np.ndarray]:
+        start = time.perf_counter()
+        out = evaluate_chunk(problem, designs, bound, threads=self._threads())
+        self.tasks += 1
+        self.task_time += time.perf_counter() - start
+        return out
+
+    def _threads(self) -> int | None:
+        return self.workers
+
+    def close(self) -> None:
+        """Release workers (nothing to do in this process)."""
+
+
+class SerialExecutor(Executor):
+    """One thread in this process."""
+
+    name = "serial"
+
+    def _threads(self) -> int | None:
+        return 1
+
+
+class ProcessExecutor(Executor):
+    """A pool of local processes with one thread each; dead workers are replaced."""
+
+    name = "processes"
+    retries = 3
+
+    def __init__(self, workers: int | None = None) -> None:
+        super().__init__(workers)
+        self._pool = None
+
+    def _new_pool(self):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        return ProcessPoolExecutor(max_workers=self.workers,
+                                   mp_context=multiprocessing.get_context("spawn"))
+
+    def map(self, problem: Any, designs: np.ndarray,
+            bound: float | None) -> tuple[np.ndarray, np.ndarray]:
+        from concurrent.futures.process import BrokenProcessPool
+
+        pieces = _chunks(designs.shape[0], self.workers)
+        results: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for attempt in range(self.retries + 1):
+            if self._pool is None:
+                self._pool = self._new_pool()
+            futures = {i: self._pool.submit(evaluate_chunk, problem, designs[s], bound, 1)
+                       for i, s in enumerate(pieces) if i not in results}
+            try:
+                for i, future in futures.items():
+                    results[i] = future.result()
+                    self.tasks += 1
+                break
+            except BrokenProcessPool:
+                for i, future in futures.items():  # keep what finished before the crash
+                    if i not in results and future.done() and future.exception() is None:
+                        results[i] = future.result()
+                self._pool.shutdown(wait=False, cancel_futures=True)
+                self._pool = None
+                if attempt == self.retries:
+                    raise
+        costs = np.concatenate([results[i][0] for i in range(len(pieces))])
+        pruned = np.concatenate([results[i][1] for i in range(len(pieces))])
+        return costs, pruned
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+
+class DaskExecutor(Executor):
+    """Tasks on a Dask cluster: ``scheduler`` address, or a LocalCluster of ``workers``."""
+
+    name = "dask"
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
+        super().__init__(workers)
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise InputError("--executor dask: install the extra, pip install "
+                             "'robotprint[dask]'") from None
+        if scheduler:
+            self._cluster = None
+            self.client = Client(scheduler)
+        else:
+            self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                         processes=True, dashboard_address=None)
+            self.client = Client(self._cluster)
+        self._problem_future = None
+        self._problem = None
+
+    def map(self, problem: Any, designs: np.ndarray,
+            bound: float | None) -> tuple[np.ndarray, np.ndarray]:
+        if self._problem is not problem:
+            self._problem_future = self.client.scatter(problem, broadcast=True)
+            self._problem = problem
+        workers = max(1, len(self.client.scheduler_info().get("workers", {})) or self.workers)
+        pieces = _chunks(designs.shape[0], workers)
+        futures = [self.client.submit(evaluate_chunk, self._problem_future, designs[s], bound,
+                                      1, pure=False, retries=3) for s in pieces]
+        results = self.client.gather(futures)
+        self.tasks += len(futures)
+        return (np.concatenate([r[0] for r in results]),
+                np.concatenate([r[1] for r in results]))
+
+    def close(self) -> None:
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_executor(name: str = "threads", workers: int | None = None,
+                  scheduler: str | None = None) -> Executor:
+    """An executor by name: serial | threads | processes | dask."""
+    if name == "serial":
+        return SerialExecutor(1)
+    if name == "threads":
+        return Executor(workers)
+    if name == "processes":
+        return ProcessExecutor(workers)
+    if name == "dask":
+        return DaskExecutor(workers, scheduler)
+    raise InputError(f"--executor: '{name}' is not one of {' | '.join(EXECUTORS)}")
+
+
+class Distributed:
+    """A problem whose ``evaluate`` runs on an executor; everything else is the problem's."""
+
+    def __init__(self, problem: Any, executor: Executor) -> None:
+        self.problem = problem
+        self.executor = executor
+
+    def evaluate(self, designs: np.ndarray, bound: float | None = None) -> np.ndarray:
+        """Costs (n,) of designs (n, d), computed on the executor."""
+        designs = np.atleast_2d(np.asarray(designs, dtype=float))
+        before = self.problem.evaluations
+        costs, pruned = self.executor.map(self.problem, designs, bound)
+        self.problem.evaluations = before + designs.shape[0]
+        self.problem.last_pruned = pruned
+        return costs
+
+    @property
+    def evaluations(self) -> int:
+        return self.problem.evaluations
+
+    @evaluations.setter
+    def evaluations(self, value: int) -> None:
+        self.problem.evaluations = value
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.problem, name)

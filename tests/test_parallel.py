@@ -1,0 +1,100 @@
+"""Executors give the same result, survive a lost worker; pruning leaves the GA unchanged."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import robotprint as rp
+from robotprint.design.space import load_design
+from robotprint.parallel import KILL_ONCE
+
+DESIGN = """
+name = "tiny-full"
+scenario = "assignment"
+set = ["numerics.duration = 0.1", "numerics.settling_time = 0.5", "numerics.scheme = 'seed'"]
+[objective]
+model = "full"
+[parameters]
+"arm.rates[2]" = [8.0, 12.0]
+"extrusion.velocity[1]" = [-1.6, -0.8]
+"bed.pixel_charge" = [-1.2e-4, -4e-5]
+[ga]
+population = 12
+parents = 4
+generations = 6
+tolerance = 0.0
+restart_every = 3
+[refine]
+enabled = false
+"""
+
+
+@pytest.fixture(scope="module")
+def case(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("parallel")
+    path = folder / "design.toml"
+    path.write_text(DESIGN)
+    design = load_design(path)
+    truth = design.space.apply(design.scenario, np.array([10.3, -1.2, -8e-5]))
+    target = rp.simulate(truth).landing_position
+    return design, target, folder
+
+
+def _run(case, name, executor, workers=None, **ga):
+    design, target, folder = case
+    if ga:
+        design = design.with_settings(ga=ga)
+    out = folder / name
+    result = rp.optimize(design, target, seed=4, out=out, executor=executor, workers=workers)
+    best = json.loads((out / "best.json").read_text())
+    history = np.genfromtxt(out / "history.csv", delimiter=",", names=True)
+    return result, best, history
+
+
+def test_every_executor_gives_the_same_best(case):
+    _, reference, ref_history = _run(case, "serial", "serial")
+    for name, workers in (("threads", 2), ("processes", 2), ("dask", 2), ("dask", 1)):
+        _, best, history = _run(case, f"{name}-{workers}", name, workers)
+        assert best == reference, name
+        for column in ("best", "mean_parents", "mean_population", "evaluations"):
+            np.testing.assert_array_equal(history[column], ref_history[column])
+
+
+@pytest.mark.parametrize("executor", ["processes", "dask"])
+def test_a_lost_worker_is_retried(case, executor, monkeypatch, tmp_path):
+    flag = tmp_path / "killed"
+    monkeypatch.setenv(KILL_ONCE, str(flag))
+    _, best, _ = _run(case, f"lost-{executor}", executor, 2)
+    assert flag.is_file()  # a worker really died
+    monkeypatch.delenv(KILL_ONCE)
+    _, reference, _ = _run(case, "reference", "serial")
+    assert best == reference
+
+
+def test_pruning_leaves_the_ga_unchanged(case):
+    plain, best_plain, h_plain = _run(case, "plain", "threads", prune=False)
+    pruned, best_pruned, h_pruned = _run(case, "pruned", "threads", prune=True)
+    assert best_pruned == best_plain
+    np.testing.assert_array_equal(h_pruned["best"], h_plain["best"])
+    np.testing.assert_array_equal(h_pruned["mean_parents"], h_plain["mean_parents"])
+    assert h_pruned["pruned"].sum() > 0 and h_plain["pruned"].sum() == 0
+    # a pruned string counts at its partial cost, a lower bound of the true one
+    assert np.all(h_pruned["mean_population"] <= h_plain["mean_population"] + 1e-15)
+
+
+def test_single_precision_field_moves_landing_points_by_less_than_1e_8(assignment):
+    sc = assignment.with_overrides({"numerics.scheme": "seed", "numerics.duration": 0.5})
+    double = rp.simulate(sc).landing_position
+    single = rp.simulate(sc.with_overrides({"numerics.field_precision": "single"}))
+    error = np.linalg.norm(single.landing_position - double, axis=1)
+    assert np.median(error) < 1e-8 and error.max() < 1e-7
+    assert error.max() > 0  # it is a different computation
+
+
+def test_bad_executor_names(case):
+    design, target, _ = case
+    with pytest.raises(rp.InputError, match="--executor"):
+        rp.optimize(design, target, executor="gpu")
