@@ -16,7 +16,17 @@ import numpy as np
 from numba import njit
 
 from robotprint.physics import coulomb, drag, gravity, lorentz, magnetic, thermal
-from robotprint.physics.layout import ELECTRIC, SOFTENING2, VFX, VFY, VFZ
+from robotprint.physics.layout import (
+    DRAG_HEAT,
+    ELECTRIC,
+    LORENTZ_Q_OVER_M,
+    MAG_OVER_M,
+    SOFTENING2,
+    SURFACE_OVER_MC,
+    VFX,
+    VFY,
+    VFZ,
+)
 
 STATE_SIZE = 7
 
@@ -45,15 +55,21 @@ def rates_given_field(
     ax += k * ux
     ay += k * uy
     az += k * uz
-    lx, ly, lz = lorentz.acceleration(x, y, z, vx, vy, vz, params)
-    mx, my, mz = magnetic.acceleration(x, y, z, params)
+    lx = ly = lz = mx = my = mz = 0.0
+    if params[LORENTZ_Q_OVER_M] != 0.0:  # the checks keep switched-off slots free
+        lx, ly, lz = lorentz.acceleration(x, y, z, vx, vy, vz, params)
+    if params[MAG_OVER_M] != 0.0:
+        mx, my, mz = magnetic.acceleration(x, y, z, params)
     out[0] = vx
     out[1] = vy
     out[2] = vz
     out[3] = ax + lx + mx
     out[4] = ay + ly + my
     out[5] = az + lz + mz
-    out[6] = thermal.flight_rate(state[6], speed, reynolds, k, params)
+    if params[SURFACE_OVER_MC] != 0.0 or params[DRAG_HEAT] != 0.0:
+        out[6] = thermal.flight_rate(state[6], speed, reynolds, k, params)
+    else:  # no thermal terms (e.g. a cost evaluation): skip the work
+        out[6] = 0.0
 
 
 @njit(cache=True, error_model="numpy")

@@ -344,6 +344,8 @@ def run_kernel(
     previous = numba.get_num_threads()
     if threads is not None:
         numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    # hand out loop iterations (blocks, droplets) one at a time: their costs differ
+    chunk = numba.set_parallel_chunksize(1)
     try:
         kernel(
             np.ascontiguousarray(initial, dtype=float),
@@ -365,6 +367,7 @@ def run_kernel(
         )
     finally:
         numba.set_num_threads(previous)
+        numba.set_parallel_chunksize(chunk)
     if record_interval <= 0:
         del out["samples"], out["sample_count"]
     return out

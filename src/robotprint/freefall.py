@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numba import njit, prange
 
+from robotprint import physics  # noqa: F401  (checks the kernel cache first)
 from robotprint.errors import InputError
 
 

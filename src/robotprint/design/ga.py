@@ -135,10 +135,11 @@ def run_ga(
             on_generation(state)
     while state.generation < settings.generations and state.costs[0] >= settings.tolerance:
         population = _breed(state, parents, children, size, settings, rng, space)
-        # a string costlier than the worst parent cannot become a parent
-        bound = float(state.costs[parents - 1]) if settings.prune else None
-        fresh = problem.evaluate(population[parents:], bound=bound)
-        pruned = int(np.sum(problem.last_pruned))
+        if settings.prune:
+            fresh, pruned = _evaluate_pruned(problem, population, state.costs, parents,
+                                             children)
+        else:
+            fresh, pruned = problem.evaluate(population[parents:]), 0
         costs = np.concatenate([state.costs[:parents], fresh])
         state = _ranked(GAState(state.generation + 1, population, costs, state.lower,
                                 state.upper, {}, state.evaluations + fresh.size, state.history,
@@ -155,6 +156,22 @@ def run_ga(
     history = {k: np.asarray(v) for k, v in state.history.items()}
     return GAResult(state.population, state.costs, history, state.evaluations,
                     state.generation, np.asarray(state.best_of_generation))
+
+
+def _evaluate_pruned(problem: Problem, population: np.ndarray, costs: np.ndarray,
+                     parents: int, children: int) -> tuple[np.ndarray, int]:
+    """Evaluate children, then fresh strings, each against the tightest exact bound.
+
+    A string can become a parent only if its cost is below the P-th best cost known so
+    far in this generation: first the parents', then the parents' and children's.
+    """
+    bound = float(costs[parents - 1])
+    kids = problem.evaluate(population[parents:parents + children], bound=bound)
+    pruned = int(np.sum(problem.last_pruned))
+    bound = float(np.sort(np.concatenate([costs[:parents], kids]))[parents - 1])
+    fresh = problem.evaluate(population[parents + children:], bound=bound)
+    pruned += int(np.sum(problem.last_pruned))
+    return np.concatenate([kids, fresh]), pruned
 
 
 def _ranked(state: GAState) -> GAState:

@@ -172,7 +172,8 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
     candidates, candidate_costs = population, costs
     if design.spec.refine.enabled:
         picks = distinct(population, costs, design.spec.refine.starts, design.space.width)
-        refinements = refine(problem, population[picks], design.spec.refine.max_evaluations)
+        refinements = refine(problem, population[picks], design.spec.refine.max_evaluations,
+                             design.spec.refine.diff_step)
         candidates = np.concatenate([population, [r.design for r in refinements]])
         candidate_costs = np.concatenate([costs, [r.cost_after for r in refinements]])
     order = distinct(candidates, candidate_costs, 10, design.space.width, separation=1e-9)

@@ -39,8 +39,13 @@ def distinct(designs: np.ndarray, costs: np.ndarray, count: int, width: np.ndarr
     return chosen
 
 
-def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400) -> list[Refinement]:
-    """Refine each start (k, d) by bounded least squares; returns one record per start."""
+def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400,
+           diff_step: float | None = None) -> list[Refinement]:
+    """Refine each start (k, d) by bounded least squares; returns one record per start.
+
+    ``max_evaluations`` is SciPy's ``max_nfev``; ``diff_step`` its relative
+    finite-difference step.
+    """
     from scipy.optimize import least_squares
 
     space = problem.space
@@ -50,7 +55,7 @@ def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400) -> 
         c0 = cost(problem.landing(x0), problem.target)
         fit = least_squares(problem.residuals, x0, bounds=(space.lower, space.upper),
                             x_scale=space.width, method="trf", xtol=1e-15, ftol=1e-15,
-                            gtol=1e-15, max_nfev=max_evaluations)
+                            gtol=1e-15, max_nfev=max_evaluations, diff_step=diff_step)
         c1 = cost(problem.landing(fit.x), problem.target)
         x = fit.x if c1 <= c0 else x0
         records.append(Refinement(start=x0.copy(), design=x.copy(), cost_before=float(c0),

@@ -96,7 +96,12 @@ class RefineSettings(_Table):
 
     enabled: bool = Field(True, description="refine the best designs after the GA")
     starts: int = Field(4, ge=1, description="refine from this many best distinct designs")
-    max_evaluations: int = Field(400, ge=1, description="cost evaluations per start")
+    max_evaluations: int = Field(
+        400, ge=1, description="residual evaluations per start, as SciPy's max_nfev "
+        "(those for the finite-difference Jacobian come on top)")
+    diff_step: float | None = Field(
+        None, gt=0.0, description="relative finite-difference step (SciPy's default if "
+        "absent); the seed scheme's landing clamp wants a larger one, such as 1e-6")
 
 
 class DesignFile(_Table):

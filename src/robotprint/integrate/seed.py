@@ -189,14 +189,13 @@ def _run_block(
             i = index[slot]
             state = states[slot]
             rates_given_field(state, ex[slot], ey[slot], ez[slot], factor[slot], params, der)
-            old[:] = state
-            finite = True
+            total = 0.0  # non-finite if any component is
             for j in range(STATE_SIZE):
+                old[j] = state[j]
                 state[j] = old[j] + dt * der[j]
-                if not np.isfinite(state[j]):
-                    finite = False
+                total += state[j]
             code = -1
-            if not finite:
+            if not np.isfinite(total):
                 state[:] = old
                 code = FAILED
             else:

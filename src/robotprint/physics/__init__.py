@@ -5,3 +5,7 @@ droplets (the readable reference) and a Numba kernel on one droplet (the fast pa
 registry (:mod:`robotprint.physics.registry`) maps scenario names to them; the model
 vector (:mod:`robotprint.physics.model`) packs a scenario's parameters for the kernels.
 """
+
+from robotprint._kernel_cache import ensure_fresh
+
+ensure_fresh()  # before any cached kernel of the package is loaded

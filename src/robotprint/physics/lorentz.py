@@ -14,10 +14,10 @@ from robotprint.physics.layout import BX, BY, BZ, GRAD_B, LORENTZ_Q_OVER_M
 @njit(cache=True, error_model="numpy")
 def magnetic_field(x: float, y: float, z: float, params: np.ndarray) -> tuple[float, float, float]:
     """B(r) = B0 + G r at one point, T."""
-    g = params[GRAD_B:GRAD_B + 9]
-    bx = params[BX] + g[0] * x + g[1] * y + g[2] * z
-    by = params[BY] + g[3] * x + g[4] * y + g[5] * z
-    bz = params[BZ] + g[6] * x + g[7] * y + g[8] * z
+    g = GRAD_B  # indexing, not slicing: a slice is a new array object in the hot loop
+    bx = params[BX] + params[g] * x + params[g + 1] * y + params[g + 2] * z
+    by = params[BY] + params[g + 3] * x + params[g + 4] * y + params[g + 5] * z
+    bz = params[BZ] + params[g + 6] * x + params[g + 7] * y + params[g + 8] * z
     return bx, by, bz
 
 

@@ -19,11 +19,11 @@ def acceleration(x: float, y: float, z: float, params: np.ndarray) -> tuple[floa
     if c == 0.0:
         return 0.0, 0.0, 0.0
     bx, by, bz = magnetic_field(x, y, z, params)
-    g = params[GRAD_B:GRAD_B + 9]
+    g = GRAD_B
     return (
-        c * (bx * g[0] + by * g[3] + bz * g[6]),
-        c * (bx * g[1] + by * g[4] + bz * g[7]),
-        c * (bx * g[2] + by * g[5] + bz * g[8]),
+        c * (bx * params[g] + by * params[g + 3] + bz * params[g + 6]),
+        c * (bx * params[g + 1] + by * params[g + 4] + bz * params[g + 7]),
+        c * (bx * params[g + 2] + by * params[g + 5] + bz * params[g + 8]),
     )
 
 

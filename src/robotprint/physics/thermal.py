@@ -81,8 +81,12 @@ def flight_rate(
     """
     amb = params[THETA_AMB]
     h = convection_coefficient(reynolds, params)
-    loss = h * (theta - amb) + params[RADIATION] * (theta**4 - amb**4)
-    return -params[SURFACE_OVER_MC] * loss + params[DRAG_HEAT] * drag_k * slip_speed**2
+    loss = h * (theta - amb)
+    if params[RADIATION] != 0.0:
+        t2 = theta * theta  # (theta^2)^2: a pow call costs more than the rest together
+        a2 = amb * amb
+        loss += params[RADIATION] * (t2 * t2 - a2 * a2)
+    return -params[SURFACE_OVER_MC] * loss + params[DRAG_HEAT] * drag_k * (slip_speed * slip_speed)
 
 
 @dataclass(frozen=True)
