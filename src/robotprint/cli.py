@@ -209,6 +209,65 @@ def optimize(
 
 
 @app.command()
+def reproduce(
+    out: Annotated[Path, typer.Option("--out", help="folder for report.html, report.md")],
+    target: Annotated[Path | None, typer.Option(
+        help="Part 2 target (the course's robotprint_data.mat); made if absent")] = None,
+    quick: Annotated[bool, typer.Option(help="small budgets, for a fast check")] = False,
+    seed: Annotated[int, typer.Option(help="random seed of the GA runs and the study")] = 0,
+) -> None:
+    """Reproduce the module: every figure and table, measured, in one report."""
+    try:
+        if target is not None:
+            from robotprint.io import load_target
+
+            load_target(target, 3000)
+        if out.exists() and not out.is_dir():
+            raise InputError(f"--out: '{out}' exists and is not a folder")
+    except InputError as exc:
+        _fail(str(exc))
+        return
+    from robotprint.report import reproduce as run
+
+    md, page = run(out, target=target, quick=quick, seed=seed)
+    typer.echo(f"wrote {page} and {md}")
+
+
+@app.command()
+def tolerance(
+    scenario: Annotated[str, typer.Argument(help="a preset name or a scenario TOML file")],
+    out: Annotated[Path, typer.Option("--out", help="folder for the results")],
+    overrides: SetOption = None,
+    samples: Annotated[int, typer.Option(help="perturbed prints per setting")] = 40,
+    angle_noise: Annotated[float, typer.Option(help="initial angle error, std, rad")] = 0.01,
+    rate_noise: Annotated[float, typer.Option(help="relative rate error, std")] = 0.02,
+    extrusion_noise: Annotated[float, typer.Option(
+        help="relative extrusion velocity error, std")] = 0.05,
+    seed: Annotated[int, typer.Option(help="random seed")] = 0,
+) -> None:
+    """Monte Carlo over robot inaccuracy, with and without the charged bed."""
+    from robotprint.scenario import load_scenario
+
+    try:
+        sc = load_scenario(scenario, overrides or [])
+        from robotprint.tolerance import save, tolerance_study
+
+        study = tolerance_study(sc, samples=samples, angle_noise=angle_noise,
+                                rate_noise=rate_noise, extrusion_noise=extrusion_noise,
+                                seed=seed)
+    except InputError as exc:
+        _fail(str(exc))
+        return
+    save(study, out)
+    s = study.summary()
+    for setting in ("with", "without"):
+        typer.echo(f"{setting} the charged bed: median Pi {s[setting]['pi_median']:.3g}, "
+                   f"median deviation {s[setting]['spread_median_m']:.3g} m, on the bed "
+                   f"{100 * s[setting]['on_bed_mean']:.0f}%")
+    typer.echo(f"wrote {out}/ ({study.wall_time:.1f} s)")
+
+
+@app.command()
 def presets() -> None:
     """List the scenario and design presets."""
     from robotprint.scenario import design_names, preset_names

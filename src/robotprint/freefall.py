@@ -19,6 +19,19 @@ from numba import njit, prange
 from robotprint import physics  # noqa: F401  (checks the kernel cache first)
 from robotprint.errors import InputError
 
+DERIVATION = """\
+Gravity alone: m r'' = m g, g = (0, -g, 0). A droplet released at t_i = i dt starts at
+the dispenser, r0 = r^d(t_i), with v0 = v^d(t_i) + dv^d. Integrating twice,
+
+    v(t) = v0 + g t,      r(t) = r0 + v0 t + g t^2 / 2     (t: time since release)
+
+It lands when y(t) = y0 + v0y t - (g/2) t^2 = 0; the positive root is
+
+    t* = ( v0y + sqrt(v0y^2 + 2 g y0) ) / g
+
+and the landing point is x* = x0 + v0x t*, y* = 0, z* = z0 + v0z t*.
+"""
+
 
 def _gravity(scenario: Any) -> np.ndarray:
     g = np.asarray(scenario.fields.gravity, dtype=float)

@@ -1,0 +1,533 @@
+"""``robotprint reproduce``: every figure and table of the module, measured, in one report.
+
+Writes ``report.md`` with its figures in ``figures/`` and a self-contained
+``report.html`` (figures embedded), section by section:
+
+1. The section 2 example: deposition snapshots coloured by temperature with and without
+   the charged bed (Figures 2.4 and 2.6) and a zoom on the electrified pattern (2.5).
+2. Section 2.2: the GA on the example's full model (Figure 2.3, Table 2.2).
+3. Part 1 deliverables 1-5 on the assignment's printer, items 4 and 5 explained from
+   measured numbers.
+4. Part 2 deliverables 1-5 on the given target (the course's file) or on one it makes.
+5. The errata that change numbers, each with its effect measured.
+6. A fault-tolerance study (Monte Carlo over robot inaccuracy).
+
+Every number in the text is computed by this run; nothing is fixed prose.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robotprint import atomic
+
+TRUTH_EXAMPLE = {"arm.rates[0]": 10.0, "arm.rates[1]": 1.0, "arm.rates[2]": 10.0,
+                 "extrusion.velocity[1]": -1.0, "bed.pixel_charge": -1e-7}
+
+
+@dataclass
+class Report:
+    """Blocks of a report, rendered to Markdown and to self-contained HTML."""
+
+    folder: Path
+    blocks: list[tuple[str, Any]] = field(default_factory=list)
+    figures: int = 0
+
+    def heading(self, text: str, level: int = 2) -> None:
+        self.blocks.append(("h", (level, text)))
+
+    def text(self, text: str) -> None:
+        self.blocks.append(("p", text))
+
+    def table(self, header: list[str], rows: list[list[Any]]) -> None:
+        self.blocks.append(("table", (header, rows)))
+
+    def code(self, text: str) -> None:
+        self.blocks.append(("pre", text))
+
+    def figure(self, fig: Any, name: str, caption: str) -> None:
+        from robotprint import plots
+
+        self.figures += 1
+        path = self.folder / "figures" / f"{self.figures:02d}-{name}.png"
+        plots.save(fig, path, dpi=100)
+        self.blocks.append(("img", (path, caption)))
+
+    def image(self, path: Path, caption: str) -> None:
+        self.figures += 1
+        self.blocks.append(("img", (path, caption)))
+
+    def markdown(self) -> str:
+        out = []
+        for kind, value in self.blocks:
+            if kind == "h":
+                out.append("#" * value[0] + " " + value[1])
+            elif kind == "p":
+                out.append(value)
+            elif kind == "pre":
+                out.append("```\n" + value.rstrip() + "\n```")
+            elif kind == "table":
+                header, rows = value
+                out.append("| " + " | ".join(header) + " |\n|" + "---|" * len(header))
+                out[-1] += "".join("\n| " + " | ".join(str(c) for c in r) + " |" for r in rows)
+            elif kind == "img":
+                path, caption = value
+                rel = path.relative_to(self.folder).as_posix()
+                out.append(f"![{caption}]({rel})\n\n*{caption}*")
+        return "\n\n".join(out) + "\n"
+
+    def html(self) -> str:
+        body = []
+        for kind, value in self.blocks:
+            if kind == "h":
+                body.append(f"<h{value[0]}>{html.escape(value[1])}</h{value[0]}>")
+            elif kind == "p":
+                body.append(f"<p>{html.escape(value)}</p>")
+            elif kind == "pre":
+                body.append(f"<pre>{html.escape(value)}</pre>")
+            elif kind == "table":
+                header, rows = value
+                head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+                cells = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r)
+                                + "</tr>" for r in rows)
+                body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{cells}</tbody>"
+                            "</table>")
+            elif kind == "img":
+                path, caption = value
+                mime = "image/gif" if path.suffix == ".gif" else "image/png"
+                data = base64.b64encode(path.read_bytes()).decode()
+                body.append(f'<figure><img src="data:{mime};base64,{data}" '
+                            f'alt="{html.escape(caption)}"><figcaption>{html.escape(caption)}'
+                            "</figcaption></figure>")
+        style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;"
+                 "line-height:1.45}img{max-width:100%}table{border-collapse:collapse;"
+                 "margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;font-size:90%}"
+                 "figure{margin:1.5em 0}figcaption{font-style:italic;font-size:90%}"
+                 "pre{background:#f4f4f4;padding:.8em;overflow-x:auto}")
+        return ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>robotprint report"
+                f"</title><style>{style}</style></head><body>{''.join(body)}</body></html>\n")
+
+    def write(self) -> tuple[Path, Path]:
+        md, page = self.folder / "report.md", self.folder / "report.html"
+        atomic.write_text(md, self.markdown())
+        atomic.write_text(page, self.html())
+        return md, page
+
+
+def _fmt(x: float, digits: int = 3) -> str:
+    return f"{x:.{digits}g}"
+
+
+def reproduce(out: str | Path, target: str | Path | None = None, quick: bool = False,
+              progress: bool = True, seed: int = 0) -> tuple[Path, Path]:
+    """Run everything and write the report; returns (report.md, report.html).
+
+    Parameters
+    ----------
+    out : folder for the report and its figures
+    target : path, optional
+        Target for Part 2 (the course's ``robotprint_data.mat``); made from a known
+        design when absent.
+    quick : bool
+        Small budgets (for tests): fewer generations, samples and frames.
+    """
+    from tqdm import tqdm
+
+    folder = Path(out)
+    (folder / "figures").mkdir(parents=True, exist_ok=True)
+    report = Report(folder)
+    started = time.perf_counter()
+    timings: list[tuple[str, float]] = []
+    steps = [("section 2 example", _section_example), ("section 2.2 GA", _section_ga),
+             ("Part 1", _part1), ("Part 2", _part2), ("errata", _errata),
+             ("fault tolerance", _tolerance)]
+    report.heading("robotprint: the module reproduced", 1)
+    report.text(f"Made by robotprint {__import__('robotprint').__version__} on "
+                f"{platform.node() or 'this machine'} ({platform.processor() or platform.machine()}"
+                f", Python {platform.python_version()}), {time.strftime('%Y-%m-%d %H:%M')}. "
+                "Every number below is computed by this run.")
+    context = {"target": target, "quick": quick, "seed": seed}
+    bar = tqdm(steps, desc="report", unit="section", disable=not progress)
+    for name, step in bar:
+        bar.set_postfix(section=name)
+        t0 = time.perf_counter()
+        step(report, context)
+        timings.append((name, time.perf_counter() - t0))
+    report.heading("Run time")
+    report.table(["section", "wall time [s]"], [[n, f"{t:.1f}"] for n, t in timings]
+                 + [["total", f"{time.perf_counter() - started:.1f}"]])
+    return report.write()
+
+
+# ---- section 2 example ---------------------------------------------------------------------
+def _snapshots(result, times, title):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from robotprint.kinematics import arm_joints
+
+    sc = result.scenario
+    fig = plt.figure(figsize=(13, 8))
+    lo_t, hi_t = sc.bed.temperature, sc.droplet.initial_temperature
+    half = sc.bed.size / 2
+    pix = sc.pixel_positions()[sc.pixel_charges() != 0]
+    art = None
+    for k, t in enumerate(times):
+        ax = fig.add_subplot(2, 3, k + 1, projection="3d")
+        present, pos = result.positions_at(float(t))
+        _, theta = result.temperatures_at(float(t))
+        art = ax.scatter(pos[present, 0], pos[present, 2], pos[present, 1], s=5,
+                         c=theta[present], cmap="coolwarm", vmin=lo_t, vmax=hi_t)
+        arm = arm_joints(sc.arm, min(float(t), sc.numerics.duration))
+        ax.plot(arm[:, 0], arm[:, 2], arm[:, 1], "o-", color="0.3", lw=2)
+        ax.scatter(pix[:, 0], pix[:, 2], pix[:, 1], marker="D", s=6, c="m")
+        ax.set_xlim(-half, half)
+        ax.set_ylim(-half, half)
+        ax.set_zlim(0, max(float(np.max(result.release_position[:, 1])), 0.1))
+        ax.set_title(f"t = {t:.3g} s", fontsize=9)
+        ax.set_xlabel("x [m]", fontsize=7)
+        ax.set_ylabel("z [m]", fontsize=7)
+        ax.set_zlabel("y [m]", fontsize=7)
+        ax.tick_params(labelsize=6)
+    bar = fig.colorbar(art, ax=fig.axes, shrink=0.6)
+    bar.ax.set_title("temperature [K]", fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def _zoom(result):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from robotprint.plots import draw_bed
+
+    sc = result.scenario
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    draw_bed(ax, sc)
+    landed = result.landed
+    pos = result.landing_position[landed]
+    art = ax.scatter(pos[:, 0], pos[:, 2], c=result.final_temperature[landed], s=8,
+                     cmap="coolwarm", vmin=sc.bed.temperature,
+                     vmax=sc.droplet.initial_temperature, zorder=4)
+    on = sc.pixel_positions()[sc.pixel_charges() != 0]
+    pad = 0.15 * sc.bed.size
+    lo = np.minimum(pos.min(0), on.min(0)) - pad if pos.size else on.min(0) - pad
+    hi = np.maximum(pos.max(0), on.max(0)) + pad if pos.size else on.max(0) + pad
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[2], hi[2])
+    ax.set_aspect("equal")
+    fig.colorbar(art, ax=ax).ax.set_title("K", fontsize=8)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title("zoom on the electrified pattern at the end of the run", fontsize=9)
+    return fig
+
+
+def _section_example(report: Report, context: dict) -> None:
+    import robotprint as rp
+
+    sc = rp.load_scenario("example")
+    record = sc.end_time() / 300
+    with_field = rp.simulate(sc, record_interval=record)
+    without = rp.simulate(sc, field=False, record_interval=record)
+    context["example"] = (with_field, without)
+    T = sc.numerics.duration
+    times = [0.0, T / 6, T / 3, T / 2, 2 * T / 3, T]
+    report.heading("1. The section 2 example (Figures 2.4-2.6)")
+    a, b = with_field.summary(), without.summary()
+    report.text(
+        f"Table 2.1's printer ({sc.release_times().size} droplets over T = {T:g} s, dt = "
+        f"{sc.numerics.dt:g} s, one droplet every {sc.numerics.release_interval} steps; the "
+        "values the seed leaves out are stated in the `example` preset). With the charged "
+        f"bed {100 * a['on_bed_fraction']:.0f}% of the droplets land on the bed "
+        f"(spread {a['spread']:.3f} m, mean flight time {a['mean_flight_time']:.3f} s); "
+        f"without it {100 * b['on_bed_fraction']:.0f}% (spread {b['spread']:.3f} m, mean "
+        f"flight time {b['mean_flight_time']:.3f} s). Robot 400 K, bed 300 K.")
+    report.figure(_snapshots(with_field, times, "WITH the charged bed: deposition, coloured "
+                             "by temperature"), "fig2-4-with-field",
+                  "Figure 2.4: deposition at t = 0, T/6, T/3, T/2, 2T/3, T with the charged bed")
+    report.figure(_zoom(with_field), "fig2-5-zoom",
+                  "Figure 2.5: zoom on the droplets deposited on the electrified pattern")
+    report.figure(_snapshots(without, times, "WITHOUT the charged bed"), "fig2-6-no-field",
+                  "Figure 2.6: the same print without the charged bed")
+
+
+# ---- section 2.2 ----------------------------------------------------------------------------
+def _section_ga(report: Report, context: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import robotprint as rp
+    from robotprint.design.space import load_design
+
+    design = load_design("section2.2")
+    if context["quick"]:
+        design = design.with_settings(ga={"generations": 8}, refine={"enabled": False})
+    truth = np.array([TRUTH_EXAMPLE[n] for n in design.space.names])
+    target = rp.simulate(design.space.apply(design.scenario, truth)).landing_position
+    result = rp.optimize(design, target, seed=context["seed"], progress=False)
+    ga = design.spec.ga
+    report.heading("2. Section 2.2: the GA on the example's full model (Figure 2.3, Table 2.2)")
+    made_by = ", ".join(f"{k} = {v:g}" for k, v in TRUTH_EXAMPLE.items())
+    report.text(
+        f"Target: the pattern of the design that made Figure 2.4 ({made_by}), "
+        f"with the `{design.scenario.numerics.scheme}` scheme. GA: {ga.population} strings, "
+        f"{ga.parents} parents, {ga.child_count} children, "
+        f"{ga.population - ga.parents - ga.child_count} new per generation, "
+        f"{ga.generations} generations, restart every {ga.restart_every}. Best Pi = "
+        f"{result.cost:.3g} (GA alone {result.cost_before_refinement:.3g}) after "
+        f"{result.evaluations} evaluations in {result.wall_time:.1f} s.")
+    gen = result.history["generation"]
+    top = result.top_history
+    fig, ax = plt.subplots(figsize=(6.5, 4.3))
+    ax.semilogy(gen, result.history["best"], "r-", label="best design")
+    ax.semilogy(gen, top.mean(axis=1), "g-", label="mean of the top four")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("cost Pi")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    report.figure(fig, "fig2-3-convergence", "Figure 2.3: best design and mean of the top "
+                  "four designs per generation")
+    rows = [[i + 1, *(_fmt(values[n], 4) for n in design.space.names), f"{value:.6g}"]
+            for i, (values, value) in enumerate(result.top[:10])]
+    report.table(["design", *design.space.names, "Pi"], rows)
+    report.text("Table 2.2: the top 10 designs found (distinct designs, best first).")
+    context["section_ga"] = result
+
+
+# ---- Part 1 ---------------------------------------------------------------------------------
+def _part1(report: Report, context: dict) -> None:
+    import robotprint as rp
+    from robotprint import plots
+    from robotprint.animate import animate
+    from robotprint.materials import droplet_properties
+    from robotprint.physics.coulomb import field_numpy
+
+    sc = rp.load_scenario("assignment")
+    record = sc.end_time() / 200
+    res = rp.simulate(sc, record_interval=record)
+    off = rp.simulate(sc, field=False, record_interval=record)
+    report.heading("3. Part 1: the full model with electrical forces")
+    report.text(f"The assignment's printer (Table 3.1): {res.count} droplets, 10 x 10 pixels "
+                f"of {sc.bed.pixel_charge:g} C, scheme {res.scheme}.")
+    report.heading("Items 1-2: the pattern, coloured by flight time", 3)
+    report.figure(plots.pattern(res), "part1-pattern", "Part 1 item 2: final pattern (z-x), "
+                  "coloured by flight time, with the pixels and the bed boundary")
+    report.heading("Item 3: the tool path", 3)
+    report.figure(plots.toolpath(res), "part1-toolpath", "Part 1 item 3: the dispenser's tool "
+                  "path with its start and end, the pattern, the first and last droplet")
+    # item 4 from measured numbers
+    props = droplet_properties(sc.droplet, sc.material)
+    rel = res.landing_position - res.release_position
+    ground = np.linalg.norm(rel[:, [0, 2]], axis=1)
+    lp = res.landing_position
+    centre = lp.mean(0)
+    radius = np.linalg.norm(lp[:, [0, 2]] - centre[[0, 2]], axis=1)
+    still = sc.with_overrides({"physics.drag": "off"})  # what the drag alone does
+    drag_on = np.linalg.norm(res.landing_position - rp.simulate(still).landing_position,
+                             axis=1).mean()
+    drag_off = np.linalg.norm(off.landing_position - rp.simulate(still, field=False)
+                              .landing_position, axis=1).mean()
+    e_release = field_numpy(res.release_position, sc.pixel_positions(), sc.pixel_charges(),
+                            sc.bed.softening_length)
+    f_elec = props.charge * np.linalg.norm(e_release, axis=1)
+    f_grav = props.mass * 9.81
+    period = 2 * np.pi / abs(sc.arm.rates[2])
+    report.heading("Item 4: why this pattern", 3)
+    report.text(
+        f"Link 3 turns at {sc.arm.rates[2]:g} rad/s (a circle of radius "
+        f"{sc.arm.link_lengths[2]:g} m every {period:.3f} s) while links 1 and 2 turn slowly "
+        f"({sc.arm.rates[0]:g} and {sc.arm.rates[1]:g} rad/s) and move the circle's centre: the "
+        f"dispenser draws a drifting circle, {res.count * sc.numerics.dt / period:.1f} turns in "
+        f"{sc.numerics.duration:g} s, and the droplets copy it on the bed. The printed loops have "
+        f"a mean radius of {radius.mean():.3f} m about ({centre[0]:.3f}, {centre[2]:.3f}) m. "
+        f"Each droplet falls from y = {res.release_position[:, 1].min():.3f}-"
+        f"{res.release_position[:, 1].max():.3f} m in {res.flight_time.mean():.3f} s on "
+        f"average ({res.flight_time.min():.3f}-{res.flight_time.max():.3f} s) and moves "
+        f"{ground.mean():.3f} m sideways on the way. At release the pixels pull with "
+        f"{f_elec.mean() / f_grav:.2f} times the droplet's weight on average, so the field "
+        "is as strong as gravity and shortens the flights.")
+    report.heading("Item 5: with and without the electrical force", 3)
+    a, b = res.summary(), off.summary()
+    report.table(
+        ["", "with the field", "without"],
+        [["landed on the bed", f"{100 * a['on_bed_fraction']:.1f}%",
+          f"{100 * b['on_bed_fraction']:.1f}%"],
+         ["mean flight time [s]", f"{a['mean_flight_time']:.4f}", f"{b['mean_flight_time']:.4f}"],
+         ["spread of the pattern [m]", f"{a['spread']:.4f}", f"{b['spread']:.4f}"],
+         ["mean displacement by the air drag [m]", f"{drag_on:.4f}", f"{drag_off:.4f}"]])
+    shift = np.linalg.norm(res.landing_position - off.landing_position, axis=1)
+    report.text(
+        f"The charged bed pulls the droplets down and in: flights are "
+        f"{100 * (1 - a['mean_flight_time'] / b['mean_flight_time']):.0f}% shorter, the pattern "
+        f"is {100 * (1 - a['spread'] / b['spread']):.0f}% tighter, and droplets land "
+        f"{shift.mean():.3f} m (median {np.median(shift):.3f} m) from where they land "
+        f"without it. The adversary it assists against is the air drag: the wind "
+        f"({', '.join(f'{v:g}' for v in sc.air.velocity)}) m/s and the droplets' own speed "
+        f"through the air displace each landing by {drag_off:.4f} m on average without the "
+        f"field (against the same print in still air without drag) and {drag_on:.4f} m with "
+        f"it ({100 * (1 - drag_on / drag_off):.0f}% less): the field shortens the flight, so "
+        "the drag has less time to act.")
+    report.figure(plots.comparison(res, off), "part1-comparison",
+                  "Part 1 item 5: final patterns with and without the electrical force")
+    frames = 12 if context["quick"] else 45
+    gif = report.folder / "figures" / "part1-animation.gif"
+    animate([res, off], gif, frames=frames, fps=8,
+            titles=["with the charged bed", "without"], progress=False)
+    report.image(gif, "Part 1 item 5: the print animated, with and without the field")
+
+
+# ---- Part 2 ---------------------------------------------------------------------------------
+def _part2(report: Report, context: dict) -> None:
+    import robotprint as rp
+    from robotprint import plots
+    from robotprint.design.space import load_design
+    from robotprint.freefall import freefall_landing
+
+    design = load_design("part2")
+    if context["target"] is not None:
+        target = rp.load_target(context["target"], design.scenario.release_times().size)
+        source = f"the given target `{Path(context['target']).name}`"
+    else:
+        made = {"arm.rates[0]": 15.5, "arm.rates[1]": 15.2, "arm.rates[2]": 6.6,
+                "extrusion.velocity[1]": -3.3}
+        target = freefall_landing(design.space.apply(design.scenario, np.array(list(
+            made.values()))))
+        source = ("a target made by the design " + ", ".join(f"{k} = {v:g}" for k, v in
+                                                           made.items()))
+    if context["quick"]:
+        design = design.with_settings(ga={"generations": 10})
+    result = rp.optimize(design, target, seed=context["seed"], progress=False)
+    ga = design.spec.ga
+    report.heading("4. Part 2: the free-fall model with the genetic algorithm")
+    report.heading("Item 1: the closed-form landing", 3)
+    from robotprint.freefall import DERIVATION
+
+    report.code(DERIVATION)
+    report.heading("Item 2: GA settings", 3)
+    report.table(["setting", "value"], [
+        ["strings S", ga.population], ["parents P", ga.parents], ["children", ga.child_count],
+        ["new strings per generation", ga.population - ga.parents - ga.child_count],
+        ["generations G", ga.generations], ["tolerance TOL", ga.tolerance],
+        ["Phi", f"uniform in {list(ga.mating_range)}, fresh per component"],
+        *[[f"bounds of {n}", f"[{lo:g}, {hi:g}]"] for n, lo, hi in zip(
+            design.space.names, design.space.lower, design.space.upper, strict=True)],
+        ["refinement", f"bounded least squares from the {design.spec.refine.starts} best "
+                       "distinct designs"],
+        ["seed", context["seed"]]])
+    report.heading("Item 3: the best pattern over the target", 3)
+    best = np.array([result.design[n] for n in design.space.names])
+    report.text(f"On {source}: the GA reached Pi = {result.cost_before_refinement:.3g} in "
+                f"{len(result.history['generation'])} generations ({result.evaluations} "
+                f"evaluations with the refinement, {result.wall_time:.2f} s); the refinement "
+                f"took it to Pi = {result.cost:.3g}. Best design: "
+                + ", ".join(f"{k} = {v:.10g}" for k, v in result.design.items()) + ".")
+    report.figure(plots.pattern_over_target(result.problem.landing(best), target,
+                                            design.scenario), "part2-pattern",
+                  "Part 2 item 3: best pattern over the target (top-down z-x)")
+    report.heading("Item 4: convergence", 3)
+    report.figure(plots.convergence(result.history), "part2-convergence",
+                  "Part 2 item 4: best design, mean of the parents, mean of the population")
+    report.heading("Item 5: the best four designs", 3)
+    report.table(["rank", *design.space.names, "Pi"],
+                 [[i + 1, *(f"{v[n]:.6f}" for n in design.space.names), f"{c:.3e}"]
+                  for i, (v, c) in enumerate(result.top[:4])])
+
+
+# ---- errata -----------------------------------------------------------------------------------
+def _errata(report: Report, context: dict) -> None:
+    import robotprint as rp
+    from robotprint.forward import initial_states, integrate
+    from robotprint.materials import droplet_properties
+
+    sc = rp.load_scenario("assignment")
+    base = rp.simulate(sc)
+    converged = rp.simulate(sc.with_overrides({"numerics.tolerance": 1e-12}))
+
+    def shift(other):
+        return np.linalg.norm(other - base.landing_position, axis=1)
+
+    rows = []
+    typo = rp.simulate(sc.with_overrides({"physics.drag": "chow-seed-typo"}))
+    d = shift(typo.landing_position)
+    rows.append(["3: C_D = Re/24 and 24/Re^0.0646 (printed code) vs Chow",
+                 f"mean landing shift {d.mean():.4f} m (max {d.max():.4f} m); mean flight "
+                 f"time {typo.flight_time.mean():.4f} s vs {base.flight_time.mean():.4f} s"])
+    props = droplet_properties(sc.droplet, sc.material)
+    wrong = (sc.bed.pixel_charge - props.charge) / props.charge  # (q_p - q_i) as a product
+    lost = rp.simulate(sc.with_overrides({"bed.pixel_charge": wrong}))
+    d = shift(lost.landing_position)
+    rows.append(["6: (q_p - q_i) for q_p q_i in the Coulomb force",
+                 f"force x {abs(wrong / sc.bed.pixel_charge):.2g}; mean landing shift "
+                 f"{d.mean():.4f} m, mean flight time {lost.flight_time.mean():.3g} s, "
+                 f"{100 * lost.on_bed.mean():.0f}% on the bed"])
+    times, initial = initial_states(sc)
+    flipped = initial.copy()
+    from robotprint.kinematics import dispenser_state
+
+    _, vel = dispenser_state(sc.arm, times)
+    flipped[:, 3] = -vel[:, 0] + sc.extrusion.velocity[0]  # the EXTRA block's + signs
+    flipped[:, 5] = -vel[:, 2] + sc.extrusion.velocity[2]
+    out = integrate(sc, flipped, sc.end_time() - times)
+    d = shift(out["final"][:, :3])
+    rows.append(["2: + signs in the EXTRA block's dispenser velocity",
+                 f"mean landing shift {d.mean():.4f} m (max {d.max():.4f} m)"])
+    seed = rp.simulate(sc, scheme="seed")
+    e_seed = np.linalg.norm(seed.landing_position - converged.landing_position, axis=1)
+    e_ours = np.linalg.norm(base.landing_position - converged.landing_position, axis=1)
+    rows.append(["16: the seed's clamp-and-Euler stepping (dt = 1e-3 s)",
+                 f"landing error vs converged: median {np.median(e_seed):.2e} m, 99th "
+                 f"percentile {np.percentile(e_seed, 99):.2e} m (dopri5: median "
+                 f"{np.median(e_ours):.1e} m)"])
+    absolute = rp.simulate(sc.with_overrides({"air.velocity": [0.0, 0.0, 0.0]}))
+    d = shift(absolute.landing_position)
+    rows.append(["4-5: drag on the relative velocity (what a still-air reading changes)",
+                 f"mean landing shift {d.mean():.4f} m if the air's {list(sc.air.velocity)} "
+                 "m/s were ignored"])
+    report.heading("5. Errata that change numbers, measured")
+    report.text("Each row runs the assignment's printer with the printed reading and "
+                "compares with the corrected model (rows refer to ../shared/ERRATA.md).")
+    report.table(["erratum", "effect"], rows)
+
+
+# ---- fault tolerance ---------------------------------------------------------------------------
+def _tolerance(report: Report, context: dict) -> None:
+    import robotprint as rp
+    from robotprint.tolerance import figure, tolerance_study
+
+    sc = rp.load_scenario("example")
+    samples = 8 if context["quick"] else 40
+    study = tolerance_study(sc, samples=samples, seed=context["seed"])
+    s = study.summary()
+    report.heading("6. Fault tolerance: does the charge forgive the robot?")
+    report.text(
+        f"{samples} prints of the example with random errors (initial angles "
+        f"{study.angle_noise:g} rad, rates {100 * study.rate_noise:g}%, extrusion "
+        f"{100 * study.extrusion_noise:g}%, standard deviations), each compared with the "
+        f"unperturbed print of the same setting. With the charged bed: median Pi "
+        f"{s['with']['pi_median']:.3g}, median RMS deviation "
+        f"{s['with']['spread_median_m']:.3g} m, {100 * s['with']['on_bed_mean']:.0f}% on the "
+        f"bed. Without: median Pi {s['without']['pi_median']:.3g}, median deviation "
+        f"{s['without']['spread_median_m']:.3g} m, {100 * s['without']['on_bed_mean']:.0f}% on "
+        f"the bed. The charge makes the print "
+        f"{s['without']['spread_median_m'] / max(s['with']['spread_median_m'], 1e-300):.1f} "
+        "times less sensitive to these errors (ratio of median deviations).")
+    report.figure(figure(study), "tolerance", "Fault tolerance: distributions of Pi and of "
+                  "the landing deviation, with and without the charged bed")
+    report.code(json.dumps(s, indent=2))

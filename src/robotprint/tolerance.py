@@ -1,0 +1,183 @@
+"""Fault tolerance: how much does the charged bed forgive an inaccurate robot?
+
+The seed claims that with the charge one prints within the target despite the robot's
+inaccuracy. :func:`tolerance_study` measures it by Monte Carlo: each sample perturbs the
+arm's initial angles (absolute noise, rad), its rates and the extrusion velocity
+(relative noise), prints with and without the charged bed, and compares the landing
+points with the unperturbed print of the same setting (Pi, seed eq 2.1, and the RMS
+landing deviation in m).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from robotprint import atomic
+from robotprint.design.cost import cost
+from robotprint.errors import InputError
+
+SETTINGS = ("with", "without")
+
+
+@dataclass
+class ToleranceStudy:
+    """Outcome of :func:`tolerance_study`.
+
+    Attributes
+    ----------
+    pi, spread, on_bed : dict of "with"/"without" -> (samples,) array
+        Pi against the unperturbed print, RMS landing deviation (m), on-bed fraction.
+    nominal_on_bed : dict of "with"/"without" -> float
+    """
+
+    scenario: Any
+    samples: int
+    angle_noise: float
+    rate_noise: float
+    extrusion_noise: float
+    seed: int
+    pi: dict[str, np.ndarray] = field(default_factory=dict)
+    spread: dict[str, np.ndarray] = field(default_factory=dict)
+    on_bed: dict[str, np.ndarray] = field(default_factory=dict)
+    nominal_on_bed: dict[str, float] = field(default_factory=dict)
+    wall_time: float = 0.0
+
+    def summary(self) -> dict[str, Any]:
+        """Medians and 90th percentiles of Pi and spread, with and without the bed."""
+        out: dict[str, Any] = {
+            "scenario": self.scenario.name, "samples": self.samples, "seed": self.seed,
+            "angle_noise_rad": self.angle_noise, "rate_noise_relative": self.rate_noise,
+            "extrusion_noise_relative": self.extrusion_noise,
+        }
+        for s in SETTINGS:
+            out[s] = {
+                "pi_median": float(np.median(self.pi[s])),
+                "pi_p90": float(np.percentile(self.pi[s], 90)),
+                "spread_median_m": float(np.median(self.spread[s])),
+                "spread_p90_m": float(np.percentile(self.spread[s], 90)),
+                "on_bed_mean": float(np.mean(self.on_bed[s])),
+                "nominal_on_bed": self.nominal_on_bed[s],
+            }
+        return out
+
+
+def tolerance_study(scenario: Any, samples: int = 40, angle_noise: float = 0.01,
+                    rate_noise: float = 0.02, extrusion_noise: float = 0.05, seed: int = 0,
+                    threads: int | None = None) -> ToleranceStudy:
+    """Monte Carlo over robot inaccuracy, with and without the charged bed.
+
+    Parameters
+    ----------
+    scenario : robotprint.Scenario
+    samples : int
+        Perturbed prints per setting.
+    angle_noise : float
+        Standard deviation of the initial link angles' error, rad.
+    rate_noise, extrusion_noise : float
+        Relative standard deviations of the rates' and the extrusion velocity's errors.
+    seed : int
+        Seed of the random generator (same seed, same study).
+    threads : int, optional
+    """
+    import time
+
+    from robotprint.forward import run_kernel
+    from robotprint.kinematics import dispenser_state
+    from robotprint.physics.model import pack
+
+    if samples < 2:
+        raise InputError(f"--samples: need at least 2 (got {samples})")
+    for name, value in (("--angle-noise", angle_noise), ("--rate-noise", rate_noise),
+                        ("--extrusion-noise", extrusion_noise)):
+        if not (np.isfinite(value) and value >= 0):
+            raise InputError(f"{name}: must be a number >= 0 (got {value})")
+    start = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    arm = scenario.arm
+    angles = np.asarray(arm.initial_angles) + angle_noise * rng.standard_normal((samples, 3))
+    rates = np.asarray(arm.rates) * (1 + rate_noise * rng.standard_normal((samples, 3)))
+    extrusion = np.asarray(scenario.extrusion.velocity) * (
+        1 + extrusion_noise * rng.standard_normal((samples, 1)))
+    times = scenario.release_times()
+    n = times.size
+    initial = np.empty((samples + 1, n, 7))
+    for j in range(samples + 1):
+        if j == 0:  # the unperturbed print
+            a, w, dv = np.asarray(arm.initial_angles), np.asarray(arm.rates), np.asarray(
+                scenario.extrusion.velocity)
+        else:
+            a, w, dv = angles[j - 1], rates[j - 1], extrusion[j - 1]
+        case = SimpleNamespace(base=arm.base, link_lengths=arm.link_lengths,
+                               initial_angles=a, rates=w)
+        position, velocity = dispenser_state(case, times)
+        initial[j, :, :3], initial[j, :, 3:6] = position, velocity + dv
+    initial[:, :, 6] = scenario.droplet.initial_temperature
+    limit = np.tile(scenario.end_time() - times, samples + 1)
+    study = ToleranceStudy(scenario, samples, angle_noise, rate_noise, extrusion_noise, seed)
+    half = scenario.bed.size / 2
+    for setting in SETTINGS:
+        params, pixels = pack(scenario, field_on=setting == "with")
+        out = run_kernel(scenario, initial.reshape(-1, 7), limit, params, pixels,
+                         threads=threads)
+        landing = out["final"][:, :3].reshape(samples + 1, n, 3)
+        landed = (out["status"] == 0).reshape(samples + 1, n)
+        inside = landed & (np.abs(landing[..., 0]) <= half) & (np.abs(landing[..., 2]) <= half)
+        nominal = landing[0]
+        study.pi[setting] = cost(landing[1:], nominal)
+        study.spread[setting] = np.sqrt(np.mean(np.sum((landing[1:] - nominal) ** 2, -1), -1))
+        study.on_bed[setting] = inside[1:].mean(axis=1)
+        study.nominal_on_bed[setting] = float(inside[0].mean())
+    study.wall_time = time.perf_counter() - start
+    return study
+
+
+def figure(study: ToleranceStudy):
+    """Histograms of Pi and of the landing deviation, with and without the bed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    colours = {"with": "tab:blue", "without": "tab:red"}
+    for ax, (values, label) in zip(axes, ((study.pi, "Pi against the unperturbed print"),
+                                          (study.spread, "RMS landing deviation [m]")),
+                                   strict=True):
+        lo = min(v.min() for v in values.values())
+        hi = max(v.max() for v in values.values())
+        bins = np.geomspace(max(lo, 1e-12), hi * 1.0001, 25) if lo > 0 else 25
+        for s in SETTINGS:
+            ax.hist(values[s], bins=bins, alpha=0.6, color=colours[s],
+                    label=f"{s} the charged bed (median {np.median(values[s]):.3g})")
+        if lo > 0:
+            ax.set_xscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel("samples")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{study.scenario.name}: {study.samples} perturbed prints (angles "
+                 f"{study.angle_noise:g} rad, rates {100 * study.rate_noise:g} %, extrusion "
+                 f"{100 * study.extrusion_noise:g} %)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def save(study: ToleranceStudy, folder: str | Path) -> None:
+    """Write tolerance.json (summary), tolerance.csv (per sample) and tolerance.png."""
+    from robotprint import plots
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic.write_text(folder / "tolerance.json", json.dumps(study.summary(), indent=2) + "\n")
+    rows = ["sample,pi_with,pi_without,spread_with_m,spread_without_m,on_bed_with,"
+            "on_bed_without"]
+    for i in range(study.samples):
+        rows.append(",".join([str(i)] + [repr(float(d[s][i])) for d in (
+            study.pi, study.spread, study.on_bed) for s in SETTINGS]))
+    atomic.write_text(folder / "tolerance.csv", "\n".join(rows) + "\n")
+    plots.save(figure(study), folder / "tolerance.png")

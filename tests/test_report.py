@@ -1,0 +1,88 @@
+"""The report end to end, rendered in a real headless browser; the tolerance study."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import robotprint as rp
+from robotprint.tolerance import tolerance_study
+
+BROWSER = shutil.which("chromium") or shutil.which("chromium-browser")
+DRIVER = shutil.which("chromedriver")
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    proc = subprocess.run([sys.executable, "-m", "robotprint", "reproduce", "--quick",
+                           "--out", str(out)], capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_report_files_and_numbers(quick_report):
+    md = (quick_report / "report.md").read_text()
+    for heading in ("Figures 2.4-2.6", "Section 2.2", "Part 1", "Part 2", "Errata",
+                    "Fault tolerance", "Run time"):
+        assert heading in md
+    figures = sorted((quick_report / "figures").iterdir())
+    assert len(figures) >= 11
+    for line in md.splitlines():
+        if line.startswith("!["):
+            assert (quick_report / line.split("](")[1].rstrip(")")).is_file()
+    html = (quick_report / "report.html").read_text()
+    assert html.count("<img ") == md.count("![") and "data:image/png;base64," in html
+    assert 'src="figures/' not in html  # self-contained
+
+
+@pytest.mark.skipif(not (BROWSER and DRIVER), reason="needs chromium and chromedriver")
+def test_every_figure_loads_in_a_headless_browser(quick_report):
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = BROWSER
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"):
+        options.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(DRIVER), options=options)
+    try:
+        driver.get((quick_report / "report.html").resolve().as_uri())
+        images = driver.execute_script(
+            "return Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.alt])")
+        assert len(images) >= 11
+        broken = [alt for complete, width, alt in images if not (complete and width > 0)]
+        assert not broken, broken
+        assert "robotprint" in driver.title
+    finally:
+        driver.quit()
+
+
+def test_tolerance_study_is_seeded_and_the_bed_forgives(small):
+    sc = small.with_overrides({"numerics.duration": 0.1})
+    a = tolerance_study(sc, samples=6, seed=3)
+    b = tolerance_study(sc, samples=6, seed=3)
+    np.testing.assert_array_equal(a.pi["with"], b.pi["with"])
+    assert np.all(a.spread["with"] > 0) and np.all(a.spread["without"] > 0)
+    zero = tolerance_study(sc, samples=3, angle_noise=0, rate_noise=0, extrusion_noise=0)
+    assert np.all(zero.pi["with"] == 0) and np.all(zero.spread["without"] == 0)
+    with pytest.raises(rp.InputError, match="--rate-noise"):
+        tolerance_study(sc, samples=3, rate_noise=-1)
+
+
+def test_tolerance_cli(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "robotprint", "tolerance", "assignment",
+                           "--set", "numerics.duration=0.05", "--set",
+                           "numerics.settling_time=0.5", "--samples", "4", "--out",
+                           str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    for name in ("tolerance.json", "tolerance.csv", "tolerance.png"):
+        assert (tmp_path / name).is_file()
+    bad = subprocess.run([sys.executable, "-m", "robotprint", "tolerance", "assignment",
+                          "--samples", "1", "--out", str(tmp_path / "x")], capture_output=True,
+                         text=True)
+    assert bad.returncode == 2 and "--samples" in bad.stderr and not (tmp_path / "x").exists()
