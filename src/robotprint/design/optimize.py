@@ -171,9 +171,16 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
     refinements: list[Refinement] = []
     candidates, candidate_costs = population, costs
     if design.spec.refine.enabled:
-        picks = distinct(population, costs, design.spec.refine.starts, design.space.width)
-        refinements = refine(problem, population[picks], design.spec.refine.max_evaluations,
-                             design.spec.refine.diff_step)
+        settings_r = design.spec.refine
+        picks = distinct(population, costs, settings_r.starts, design.space.width)
+        if settings_r.method == "cma":
+            from robotprint.design.refine import polish
+
+            refinements = [polish(problem, population[i], settings_r.max_evaluations,
+                                  settings_r.sigma, seed) for i in picks]
+        else:
+            refinements = refine(problem, population[picks], settings_r.max_evaluations,
+                                 settings_r.diff_step)
         candidates = np.concatenate([population, [r.design for r in refinements]])
         candidate_costs = np.concatenate([costs, [r.cost_after for r in refinements]])
     order = distinct(candidates, candidate_costs, 10, design.space.width, separation=1e-9)

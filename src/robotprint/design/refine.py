@@ -62,3 +62,35 @@ def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400,
                                   cost_after=float(min(c0, c1)),
                                   evaluations=problem.evaluations - before))
     return records
+
+
+def polish(problem: Problem, start: np.ndarray, max_evaluations: int = 1000,
+           sigma: float = 0.02, seed: int = 0) -> Refinement:
+    """Derivative-free local refinement: CMA-ES from ``start`` with a small step.
+
+    Parameters
+    ----------
+    start : (d,) design
+    max_evaluations : int
+    sigma : float
+        Initial step as a fraction of the search box (coordinates are scaled to [0, 1]).
+    seed : int
+    """
+    import cma
+
+    space = problem.space
+    before = problem.evaluations
+    c0 = cost(problem.landing(start), problem.target)
+    unit = (np.asarray(start) - space.lower) / space.width
+    es = cma.CMAEvolutionStrategy(unit, sigma, {"bounds": [0.0, 1.0], "seed": seed + 1,
+                                                "verbose": -9, "maxfevals": max_evaluations})
+    best_x, best_c = np.asarray(start, dtype=float), c0
+    while not es.stop():
+        trial = np.array(es.ask())
+        costs = problem.evaluate(space.lower + space.width * trial)
+        es.tell(list(trial), list(costs))
+        i = int(np.argmin(costs))
+        if costs[i] < best_c:
+            best_c, best_x = float(costs[i]), space.lower + space.width * trial[i]
+    return Refinement(start=np.asarray(start).copy(), design=best_x, cost_before=float(c0),
+                      cost_after=float(best_c), evaluations=problem.evaluations - before)

@@ -95,6 +95,12 @@ class RefineSettings(_Table):
     """Gradient-based refinement after the GA (seed step 6)."""
 
     enabled: bool = Field(True, description="refine the best designs after the GA")
+    method: Literal["least_squares", "cma"] = Field(
+        "least_squares", description="least_squares: SciPy's bounded trust-region least "
+        "squares on the residuals (smooth objectives); cma: a local CMA-ES polish from the "
+        "best design, derivative-free (the seed scheme's clamp makes the cost rough)")
+    sigma: float = Field(0.02, gt=0.0, le=0.5,
+                         description="cma: initial step, as a fraction of the search box")
     starts: int = Field(4, ge=1, description="refine from this many best distinct designs")
     max_evaluations: int = Field(
         400, ge=1, description="residual evaluations per start, as SciPy's max_nfev "
