@@ -142,35 +142,18 @@ def field_many_single(
     (``benchmarks/bench_scale.py`` measures what it does to landing points), and it is
     about 2.5 times faster.
     """
-    px = pixels[0].astype(np.float32)
-    py = pixels[1].astype(np.float32)
-    pz = pixels[2].astype(np.float32)
-    pq = pixels[3].astype(np.float32)
     xs = np.empty(count, dtype=np.float32)
     ys = np.empty(count, dtype=np.float32)
     zs = np.empty(count, dtype=np.float32)
-    sx = np.zeros(count, dtype=np.float32)
-    sy = np.zeros(count, dtype=np.float32)
-    sz = np.zeros(count, dtype=np.float32)
     for i in range(count):
         xs[i] = np.float32(x[i])
         ys[i] = np.float32(y[i])
         zs[i] = np.float32(z[i])
-    soft = np.float32(softening2)
-    for p in range(px.shape[0]):
-        qx = px[p]
-        qy = py[p]
-        qz = pz[p]
-        q = pq[p]
-        for i in range(count):
-            dx = xs[i] - qx
-            dy = ys[i] - qy
-            dz = zs[i] - qz
-            r2 = dx * dx + dy * dy + dz * dz + soft
-            s = q / (r2 * np.sqrt(r2))
-            sx[i] += s * dx
-            sy[i] += s * dy
-            sz[i] += s * dz
+    sx = np.empty(count, dtype=np.float32)
+    sy = np.empty(count, dtype=np.float32)
+    sz = np.empty(count, dtype=np.float32)
+    # the same loop as field_many, compiled for float32 operands
+    field_many(xs, ys, zs, count, pixels.astype(np.float32), np.float32(softening2), sx, sy, sz)
     for i in range(count):
         ex[i] = np.float64(sx[i])
         ey[i] = np.float64(sy[i])
