@@ -352,3 +352,22 @@ def test_dopri5_meets_its_accuracy_target_on_the_assignment(assignment):
         landing = sol.y_events[0][0][:3]
         assert np.linalg.norm(landing - converged.landing_position[i]) < 1e-8
         assert sol.t_events[0][0] == pytest.approx(converged.flight_time[i], abs=1e-10)
+
+
+def test_positions_at_follow_the_flight(small):
+    from robotprint.forward import initial_states, integrate
+
+    res = rp.simulate(small, record_interval=0.01)
+    present, pos = res.positions_at(small.end_time())
+    assert present.all()
+    np.testing.assert_array_equal(pos[res.landed], res.landing_position[res.landed])
+    t = 0.03
+    present, pos = res.positions_at(t)
+    assert np.isfinite(pos).all() and 0 < present.sum() < res.count
+    flying = present & (t - res.release_time < res.flight_time)
+    assert flying.sum() > 5
+    # the same droplets integrated to exactly t - release, without landing
+    times, initial = initial_states(small)
+    exact = integrate(small, initial[flying], t - times[flying])["final"][:, :3]
+    np.testing.assert_allclose(pos[flying], exact, atol=2e-6)  # cubic Hermite, 0.01 s samples
+    np.testing.assert_array_equal(pos[~present], res.release_position[~present])

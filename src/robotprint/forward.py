@@ -120,7 +120,8 @@ class Result:
             Released by ``t``.
         positions : (N, 3) m
             Landed droplets at their landing point; droplets in flight from the
-            recorded samples (needs a run with ``record_interval > 0``).
+            recorded samples (needs a run with ``record_interval > 0``); droplets not
+            yet released at their release point.
         """
         present, states = self._states_at(t)
         return present, states[:, :3]
@@ -150,29 +151,37 @@ class Result:
         if flying.any():
             if self.samples is None or self.sample_count is None:
                 raise InputError("result: states in flight need a run with record_interval > 0")
-            else:
-                idx = np.flatnonzero(flying)
-                s = tau[idx] / self.record_interval
-                j = np.minimum(np.floor(s).astype(int), self.sample_count[idx] - 1)
-                j = np.maximum(j, 0)
-                nxt = np.minimum(j + 1, self.sample_count[idx] - 1)
-                w = np.clip(s - j, 0.0, 1.0)[:, None]
-                a, b = self.samples[idx, j], self.samples[idx, nxt]
-                # past the last sample the droplet is between it and the landing state
-                beyond = nxt == j
-                b = np.where(beyond[:, None], final[idx], b)
-                span = np.where(
-                    beyond, self.flight_time[idx] - j * self.record_interval, self.record_interval
-                )
-                w = np.where(
-                    beyond[:, None],
-                    np.clip((tau[idx] - j * self.record_interval) / np.maximum(span, 1e-300), 0, 1)[
-                        :, None
-                    ],
-                    w,
-                )
-                states[idx] = (1 - w) * a + w * b
-        states[~present] = np.nan
+            idx = np.flatnonzero(flying)
+            s = tau[idx] / self.record_interval
+            j = np.minimum(np.floor(s).astype(int), self.sample_count[idx] - 1)
+            j = np.maximum(j, 0)
+            nxt = np.minimum(j + 1, self.sample_count[idx] - 1)
+            w = np.clip(s - j, 0.0, 1.0)[:, None]
+            a, b = self.samples[idx, j], self.samples[idx, nxt]
+            # past the last sample the droplet is between it and the landing state
+            beyond = nxt == j
+            b = np.where(beyond[:, None], final[idx], b)
+            span = np.where(
+                beyond, self.flight_time[idx] - j * self.record_interval, self.record_interval
+            )
+            w = np.where(
+                beyond[:, None],
+                np.clip((tau[idx] - j * self.record_interval) / np.maximum(span, 1e-300), 0, 1)[
+                    :, None
+                ],
+                w,
+            )
+            states[idx] = (1 - w) * a + w * b
+            # positions: cubic Hermite on the end states' positions and velocities
+            h = np.where(beyond, span, self.record_interval)[:, None]
+            h00, h10 = (1 + 2 * w) * (1 - w) ** 2, w * (1 - w) ** 2
+            h01, h11 = w * w * (3 - 2 * w), w * w * (w - 1)
+            states[idx, :3] = (h00 * a[:, :3] + h10 * h * a[:, 3:6] + h01 * b[:, :3]
+                               + h11 * h * b[:, 3:6])
+        # not yet released: the droplet is still in the dispenser
+        initial = np.column_stack([self.release_position, self.release_velocity,
+                                   np.full(self.count, self.scenario.droplet.initial_temperature)])
+        states[~present] = initial[~present]
         return present, states
 
     # ---- output ------------------------------------------------------------------------
