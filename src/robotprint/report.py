@@ -290,7 +290,10 @@ def _section_ga(report: Report, context: dict) -> None:
         f"with the `{design.scenario.numerics.scheme}` scheme. GA: {ga.population} strings, "
         f"{ga.parents} parents, {ga.child_count} children, "
         f"{ga.population - ga.parents - ga.child_count} new per generation, "
-        f"{ga.generations} generations, restart every {ga.restart_every}. Best Pi = "
+        f"{ga.generations} generations, restart every {ga.restart_every}, Phi in "
+        f"{list(ga.mating_range)}; then the best design is polished by "
+        f"{design.spec.refine.method} ({design.spec.refine.rounds} round(s) of at most "
+        f"{design.spec.refine.max_evaluations} evaluations). Best Pi = "
         f"{result.cost:.3g} (GA alone {result.cost_before_refinement:.3g}) after "
         f"{result.evaluations} evaluations in {result.wall_time:.1f} s.")
     gen = result.history["generation"]

@@ -176,8 +176,17 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
         if settings_r.method == "cma":
             from robotprint.design.refine import polish
 
-            refinements = [polish(problem, population[i], settings_r.max_evaluations,
-                                  settings_r.sigma, seed) for i in picks]
+            refinements = []
+            for i in picks:
+                record = polish(problem, population[i], settings_r.max_evaluations,
+                                settings_r.sigma, seed)
+                for k in range(1, settings_r.rounds):
+                    again = polish(problem, record.design, settings_r.max_evaluations,
+                                   settings_r.sigma / 2**k, seed + k)
+                    record = Refinement(record.start, again.design, record.cost_before,
+                                        again.cost_after,
+                                        record.evaluations + again.evaluations)
+                refinements.append(record)
         else:
             refinements = refine(problem, population[picks], settings_r.max_evaluations,
                                  settings_r.diff_step)

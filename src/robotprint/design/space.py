@@ -101,6 +101,8 @@ class RefineSettings(_Table):
         "best design, derivative-free (the seed scheme's clamp makes the cost rough)")
     sigma: float = Field(0.02, gt=0.0, le=0.5,
                          description="cma: initial step, as a fraction of the search box")
+    rounds: int = Field(1, ge=1, description="cma: polish rounds, each restarted from the "
+                        "best so far with half the step")
     starts: int = Field(4, ge=1, description="refine from this many best distinct designs")
     max_evaluations: int = Field(
         400, ge=1, description="residual evaluations per start, as SciPy's max_nfev "
