@@ -155,22 +155,29 @@ class DaskExecutor(Executor):
             self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                          processes=True, dashboard_address=None)
             self.client = Client(self._cluster)
-        self._problem_future = None
-        self._problem = None
 
     def map(self, problem: Any, designs: np.ndarray,
             bound: float | None) -> tuple[np.ndarray, np.ndarray]:
-        if self._problem is not problem:
-            self._problem_future = self.client.scatter(problem, broadcast=True)
-            self._problem = problem
+        # The problem travels inside each task (not scattered), so the scheduler can rerun
+        # a task whose worker died; a task cancelled anyway is submitted again.
         workers = max(1, len(self.client.scheduler_info().get("workers", {})) or self.workers)
         pieces = _chunks(designs.shape[0], workers)
-        futures = [self.client.submit(evaluate_chunk, self._problem_future, designs[s], bound,
-                                      1, pure=False, retries=3) for s in pieces]
-        results = self.client.gather(futures)
-        self.tasks += len(futures)
-        return (np.concatenate([r[0] for r in results]),
-                np.concatenate([r[1] for r in results]))
+        results: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for attempt in range(4):
+            futures = {i: self.client.submit(evaluate_chunk, problem, designs[s], bound, 1,
+                                             pure=False, retries=3)
+                       for i, s in enumerate(pieces) if i not in results}
+            for i, future in futures.items():
+                try:
+                    results[i] = future.result()
+                    self.tasks += 1
+                except Exception:  # a lost task (cancelled, killed worker): try again
+                    if attempt == 3:
+                        raise
+            if len(results) == len(pieces):
+                break
+        return (np.concatenate([results[i][0] for i in range(len(pieces))]),
+                np.concatenate([results[i][1] for i in range(len(pieces))]))
 
     def close(self) -> None:
         self.client.close()
