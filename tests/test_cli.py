@@ -84,3 +84,13 @@ def test_target_writes_the_course_format(tmp_path):
 
     ri = scipy.io.loadmat(out)["ri"]
     assert ri.shape == (3, 30) and np.all(ri[1] == 0)
+
+
+@pytest.mark.parametrize("command", [["simulate", "assignment"], ["tolerance", "assignment"],
+                                     ["reproduce"]])
+def test_out_must_be_a_folder(tmp_path, command):
+    taken = tmp_path / "a-file"
+    taken.write_text("keep me\n")
+    proc = run(*command, "--out", str(taken))
+    assert proc.returncode == 2 and "is not a folder" in proc.stderr
+    assert taken.read_text() == "keep me\n"

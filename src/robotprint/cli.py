@@ -32,6 +32,12 @@ def _fail(message: str) -> None:
     raise typer.Exit(2)
 
 
+def _check_folder(out: Path) -> None:
+    """Refuse an --out that exists and is not a folder (before anything is computed)."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out: '{out}' exists and is not a folder")
+
+
 def _echo_summary(prefix: str, summary: dict) -> None:
     outcomes = ", ".join(f"{v} {k}" for k, v in summary["outcomes"].items())
     typer.echo(
@@ -69,8 +75,7 @@ def simulate(
             raise InputError(f"--export: '{sorted(exports - {'vtk', 'mat'})[0]}' is not vtk | mat")
         if animation not in (None, "mp4", "gif"):
             raise InputError(f"--animate: '{animation}' is not mp4 | gif")
-        if out.exists() and not out.is_dir():
-            raise InputError(f"--out: '{out}' exists and is not a folder")
+        _check_folder(out)
     except InputError as exc:
         _fail(str(exc))
         return
@@ -186,8 +191,7 @@ def optimize(
             raise InputError(f"--executor: '{executor}' is not {' | '.join(EXECUTORS)}")
         if workers is not None and workers < 1:
             raise InputError(f"--workers: must be at least 1 (got {workers})")
-        if out.exists() and not out.is_dir():
-            raise InputError(f"--out: '{out}' exists and is not a folder")
+        _check_folder(out)
     except InputError as exc:
         _fail(str(exc))
         return
@@ -222,8 +226,7 @@ def reproduce(
             from robotprint.io import load_target
 
             load_target(target, 3000)
-        if out.exists() and not out.is_dir():
-            raise InputError(f"--out: '{out}' exists and is not a folder")
+        _check_folder(out)
     except InputError as exc:
         _fail(str(exc))
         return
@@ -250,6 +253,7 @@ def tolerance(
 
     try:
         sc = load_scenario(scenario, overrides or [])
+        _check_folder(out)
         from robotprint.tolerance import save, tolerance_study
 
         study = tolerance_study(sc, samples=samples, angle_noise=angle_noise,
