@@ -22,6 +22,7 @@ import numpy as np
 from robotprint.design.cost import cost
 from robotprint.design.space import Design, DesignSpace
 from robotprint.errors import InputError
+from robotprint.physics.layout import Q_OVER_M
 
 _VECTORS = {"arm.base": 0, "arm.link_lengths": 1, "arm.initial_angles": 2, "arm.rates": 3,
             "extrusion.velocity": 4}
@@ -163,7 +164,7 @@ class FullModelProblem(Problem):
 
         props = droplet_properties(sc.droplet, sc.material)
         self.charge_over_mass = props.charge / props.mass
-        self.default_factor = self.params[_q_over_m()]
+        self.default_factor = self.params[Q_OVER_M]
         self.reference_scale = charge_scale(sc)
         self.order = self._stage_order(self.times.size)
 
@@ -188,9 +189,6 @@ class FullModelProblem(Problem):
             self.last_pruned = np.zeros(designs.shape[0], dtype=bool)
             return np.array([cost(self.landing(x), self.target) for x in designs])
         return self._batch_costs(designs, bound)
-
-    def _costs(self, designs: np.ndarray) -> np.ndarray:
-        return self._batch_costs(designs, None)
 
     def _batch_costs(self, designs: np.ndarray, bound: float | None) -> np.ndarray:
         from robotprint.forward import run_kernel
@@ -254,12 +252,6 @@ class FullModelProblem(Problem):
         return run_kernel(self.design.scenario, initial[0], self.time_limit, self.params,
                           self.pixels, threads=self.threads,
                           field_factor=np.full(self.times.size, factors[0]))
-
-
-def _q_over_m() -> int:
-    from robotprint.physics.layout import Q_OVER_M
-
-    return Q_OVER_M
 
 
 def make_problem(design: Design, target: np.ndarray, threads: int | None = None) -> Problem:
