@@ -98,3 +98,12 @@ def test_broken_toml_and_missing_files(tmp_path):
 
 def test_initial_angles_default_is_pi_over_two():
     assert rp.load_scenario("assignment").arm.initial_angles[0] == math.pi / 2
+
+
+def test_docs_list_every_scenario_field():
+    from pathlib import Path
+
+    from robotprint.scenario import field_reference
+
+    docs = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
+    assert docs.read_text().endswith(field_reference()), "regenerate docs/scenario.md"
