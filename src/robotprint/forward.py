@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -217,13 +218,29 @@ def initial_states(
     ``rates`` (3,) rad/s and ``extrusion`` (3,) m/s replace the scenario's if given.
     """
     times = scenario.release_times()
-    position, velocity = dispenser_state(scenario.arm, times, rates)
-    dv = np.asarray(scenario.extrusion.velocity if extrusion is None else extrusion, float)
-    states = np.empty((times.size, 7))
-    states[:, :3] = position
-    states[:, 3:6] = velocity + dv
-    states[:, 6] = scenario.droplet.initial_temperature
-    return times, states
+    arm = scenario.arm
+    if rates is not None:
+        arm = SimpleNamespace(base=arm.base, link_lengths=arm.link_lengths,
+                              initial_angles=arm.initial_angles, rates=rates)
+    dv = scenario.extrusion.velocity if extrusion is None else extrusion
+    return times, release_states(arm, times, dv, scenario.droplet.initial_temperature)
+
+
+def release_states(arm: Any, times: np.ndarray, extrusion: np.ndarray,
+                   temperature: float) -> np.ndarray:
+    """Droplet states at release (..., N, 7): at the dispenser, with its velocity plus
+    the extrusion velocity, at the given temperature.
+
+    ``arm``'s fields and ``extrusion`` may be (3,) or (..., 3) for many arms at once
+    (see :func:`robotprint.kinematics.dispenser_state`).
+    """
+    position, velocity = dispenser_state(arm, times)
+    dv = np.asarray(extrusion, dtype=float)[..., None, :]
+    states = np.empty(position.shape[:-1] + (7,))
+    states[..., :3] = position
+    states[..., 3:6] = velocity + dv
+    states[..., 6] = temperature
+    return states
 
 
 def simulate(

@@ -27,8 +27,9 @@ def dispenser_state(
 
     Parameters
     ----------
-    arm : robotprint.scenario.Arm
-        Base, link lengths, initial angles, rates.
+    arm : robotprint.scenario.Arm, or any object with these four fields
+        Base, link lengths, initial angles, rates: (3,) each, or (..., 3) for many
+        arms at once (the leading axes broadcast).
     times : (N,) s
         Times at which to evaluate.
     rates : (..., 3) rad/s, optional
@@ -41,10 +42,11 @@ def dispenser_state(
     velocity : (..., N, 3) m/s
     """
     w = np.asarray(arm.rates if rates is None else rates, dtype=float)[..., None, :]
-    length = np.asarray(arm.link_lengths, dtype=float)
-    theta = np.asarray(arm.initial_angles, dtype=float) + w * np.asarray(times)[:, None]
+    length = np.asarray(arm.link_lengths, dtype=float)[..., None, :]
+    angles = np.asarray(arm.initial_angles, dtype=float)[..., None, :]
+    theta = angles + w * np.asarray(times)[:, None]
     cos, sin = np.cos(theta), np.sin(theta)
-    l1, l2, l3 = length
+    l1, l2, l3 = length[..., 0], length[..., 1], length[..., 2]
     position = np.stack(
         [
             l1 * cos[..., 0] + l2 * cos[..., 1] + l3 * sin[..., 2],
@@ -52,7 +54,7 @@ def dispenser_state(
             l3 * cos[..., 2],
         ],
         axis=-1,
-    ) + np.asarray(arm.base, dtype=float)
+    ) + np.asarray(arm.base, dtype=float)[..., None, :]
     w1, w2, w3 = w[..., 0], w[..., 1], w[..., 2]
     velocity = np.stack(
         [

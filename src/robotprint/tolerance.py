@@ -87,8 +87,7 @@ def tolerance_study(scenario: Any, samples: int = 40, angle_noise: float = 0.01,
     """
     import time
 
-    from robotprint.forward import run_kernel
-    from robotprint.kinematics import dispenser_state
+    from robotprint.forward import release_states, run_kernel
     from robotprint.physics.model import pack
 
     if samples < 2:
@@ -106,18 +105,15 @@ def tolerance_study(scenario: Any, samples: int = 40, angle_noise: float = 0.01,
         1 + extrusion_noise * rng.standard_normal((samples, 1)))
     times = scenario.release_times()
     n = times.size
-    initial = np.empty((samples + 1, n, 7))
-    for j in range(samples + 1):
-        if j == 0:  # the unperturbed print
-            a, w, dv = np.asarray(arm.initial_angles), np.asarray(arm.rates), np.asarray(
-                scenario.extrusion.velocity)
-        else:
-            a, w, dv = angles[j - 1], rates[j - 1], extrusion[j - 1]
-        case = SimpleNamespace(base=arm.base, link_lengths=arm.link_lengths,
-                               initial_angles=a, rates=w)
-        position, velocity = dispenser_state(case, times)
-        initial[j, :, :3], initial[j, :, 3:6] = position, velocity + dv
-    initial[:, :, 6] = scenario.droplet.initial_temperature
+    # row 0 is the unperturbed print
+    arms = SimpleNamespace(
+        base=np.tile(arm.base, (samples + 1, 1)),
+        link_lengths=np.tile(arm.link_lengths, (samples + 1, 1)),
+        initial_angles=np.vstack([arm.initial_angles, angles]),
+        rates=np.vstack([arm.rates, rates]),
+    )
+    dv = np.vstack([scenario.extrusion.velocity, extrusion])
+    initial = release_states(arms, times, dv, scenario.droplet.initial_temperature)
     limit = np.tile(scenario.end_time() - times, samples + 1)
     study = ToleranceStudy(scenario, samples, angle_noise, rate_noise, extrusion_noise, seed)
     half = scenario.bed.size / 2

@@ -217,19 +217,14 @@ class FullModelProblem(Problem):
 
     def initial_states(self, designs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Initial states (n, N, 7) and field factors (n,) of designs (n, d)."""
-        from robotprint.kinematics import dispenser_state
+        from robotprint.forward import release_states
 
         sc = self.design.scenario
         base, lengths, angles, rates, extrusion = self.kinematic_arrays(designs)
+        arms = SimpleNamespace(base=base, link_lengths=lengths, initial_angles=angles,
+                               rates=rates)
+        initial = release_states(arms, self.times, extrusion, sc.droplet.initial_temperature)
         n = designs.shape[0]
-        initial = np.empty((n, self.times.size, 7))
-        for j in range(n):
-            arm = SimpleNamespace(base=base[j], link_lengths=lengths[j],
-                                  initial_angles=angles[j], rates=rates[j])
-            position, velocity = dispenser_state(arm, self.times)
-            initial[j, :, :3] = position
-            initial[j, :, 3:6] = velocity + extrusion[j]
-        initial[:, :, 6] = sc.droplet.initial_temperature
         factors = np.full(n, self.default_factor)
         if self.charge_column is not None and sc.physics.electric == "coulomb":
             factors = self.charge_over_mass * designs[:, self.charge_column]
