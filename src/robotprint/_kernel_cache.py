@@ -10,6 +10,7 @@ package's cached kernels, which Numba then compiles afresh.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 from pathlib import Path
 
@@ -17,8 +18,12 @@ _PACKAGE = Path(__file__).resolve().parent
 _checked = False
 
 
+@functools.cache
 def source_digest() -> str:
-    """SHA-256 over the package's Python sources (paths and contents)."""
+    """SHA-256 over the package's Python sources (paths and contents).
+
+    Read once per process: the modules it names are imported once too.
+    """
     digest = hashlib.sha256()
     for path in sorted(_PACKAGE.rglob("*.py")):
         digest.update(str(path.relative_to(_PACKAGE)).encode())

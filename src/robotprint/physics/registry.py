@@ -33,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import inspect
+import weakref
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -380,7 +381,22 @@ def qualified_name(law: Any) -> str:
 
 
 def _code_digest(law: Any) -> str:
-    """A digest of a law's code: its source where it has one, and its code objects."""
+    """A digest of a law's code: its source where it has one, and its code objects.
+
+    Computed once per law object (reading the source costs about a millisecond, and every
+    run composes its model).
+    """
+    known = _CODE_DIGESTS.get(law)
+    if known is None:
+        known = _CODE_DIGESTS[law] = _code_digest_of(law)
+    return known
+
+
+#: Digests of the laws seen so far, by the law object.
+_CODE_DIGESTS: weakref.WeakKeyDictionary[Any, str] = weakref.WeakKeyDictionary()
+
+
+def _code_digest_of(law: Any) -> str:
     py_func = getattr(law, "py_func", law)
     digest = hashlib.sha256(qualified_name(law).encode())
     with contextlib.suppress(OSError, TypeError):
