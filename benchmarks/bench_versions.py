@@ -1,50 +1,60 @@
 """Forward-model speed of this checkout against another one, measured the same way.
 
-Each round starts one fresh interpreter per version (this checkout, and the package in
-``--baseline SRC``, another checkout's ``src`` folder); each simulates the `assignment`
-preset (3000 droplets, 100 pixels, Chow drag) with the `seed` and `dopri5` schemes on one
-thread, after a warm-up that compiles or loads the kernels, and reports the least CPU
-time of several calls. Rounds alternate the versions, so a change in the machine's load
-falls on both; the medians over rounds and their ratios are printed. CPU time of one
-thread is used rather than wall time: on a shared machine it moves far less.
+Each round starts two interpreters side by side, one per version (this checkout, and the
+package in ``--baseline SRC``, another checkout's ``src`` folder); each loads the
+`assignment` preset (3000 droplets, 100 pixels, Chow drag), warms up (compiling or loading
+the kernels) and then simulates it on one thread whenever asked. The two are asked in
+turn, call by call, for the `seed` and `dopri5` schemes, so a change in the machine's
+speed falls on both alike; a round reports the least CPU time of ``--repeat`` calls per
+version. The medians over rounds (fresh interpreters each) and their ratios are printed.
+CPU time of one thread is used rather than wall time: on a shared machine it moves far
+less.
 
-Run: python benchmarks/bench_versions.py --baseline ../old/src [--rounds 5]
+Run: python benchmarks/bench_versions.py --baseline ../old/src [--rounds 5] [--verbose]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
 import sys
 
+SCHEMES = ("seed", "dopri5")
+
 CHILD = """
-import json, time
+import sys, time
 import robotprint as rp
-out = {}
-for scheme in ("seed", "dopri5"):
-    sc = rp.load_scenario("assignment", ["numerics.scheme=" + scheme])
+scenarios = {s: rp.load_scenario("assignment", ["numerics.scheme=" + s]) for s in SCHEMES}
+for sc in scenarios.values():
     rp.simulate(sc, threads=1)
-    times = []
-    for _ in range(REPEAT):
-        start = time.process_time()
-        rp.simulate(sc, threads=1)
-        times.append(time.process_time() - start)
-    out[scheme] = min(times)
-print(json.dumps(out))
-"""
+print("ready", flush=True)
+for line in sys.stdin:
+    sc = scenarios[line.strip()]
+    start = time.process_time()
+    rp.simulate(sc, threads=1)
+    print(time.process_time() - start, flush=True)
+""".replace("SCHEMES", repr(SCHEMES))
 
 
-def measure(source: str | None, repeat: int) -> dict[str, float]:
-    """Least CPU seconds of ``repeat`` calls per scheme, in a fresh interpreter."""
+def start(source: str | None) -> subprocess.Popen:
+    """An interpreter of one version, warmed up and waiting for scheme names."""
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     if source is not None:
         env["PYTHONPATH"] = source
-    done = subprocess.run([sys.executable, "-c", CHILD.replace("REPEAT", str(repeat))],
-                          env=env, check=True, capture_output=True, text=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    child = subprocess.Popen([sys.executable, "-c", CHILD], env=env, text=True,
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    if child.stdout.readline().strip() != "ready":
+        raise RuntimeError("a benchmark interpreter failed to start")
+    return child
+
+
+def ask(child: subprocess.Popen, scheme: str) -> float:
+    """CPU seconds of one simulation in ``child``."""
+    child.stdin.write(scheme + "\n")
+    child.stdin.flush()
+    return float(child.stdout.readline())
 
 
 def main() -> None:
@@ -52,20 +62,36 @@ def main() -> None:
     parser.add_argument("--baseline", metavar="SRC", required=True,
                         help="another checkout's src folder")
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--repeat", type=int, default=9)
+    parser.add_argument("--verbose", action="store_true", help="print every round")
     args = parser.parse_args()
-    figures: dict[str, dict[str, list[float]]] = {"this": {}, "baseline": {}}
+    names = ("this", "baseline")
+    figures: dict[str, dict[str, list[float]]] = {n: {s: [] for s in SCHEMES} for n in names}
     for _ in range(args.rounds):
-        for name, source in (("this", None), ("baseline", args.baseline)):
-            for scheme, t in measure(source, args.repeat).items():
-                figures[name].setdefault(scheme, []).append(t)
+        children = {"this": start(None), "baseline": start(args.baseline)}
+        try:
+            for scheme in SCHEMES:
+                times: dict[str, list[float]] = {n: [] for n in names}
+                for _ in range(args.repeat):
+                    for name in names:
+                        times[name].append(ask(children[name], scheme))
+                for name in names:
+                    figures[name][scheme].append(min(times[name]))
+        finally:
+            for child in children.values():
+                child.stdin.close()
+                child.wait()
     print(f"assignment preset, 1 thread, CPU s: median over {args.rounds} rounds of the "
-          f"least of {args.repeat} calls")
-    for scheme in ("seed", "dopri5"):
+          f"least of {args.repeat} calls, the versions called in turn")
+    for scheme in SCHEMES:
         this = statistics.median(figures["this"][scheme])
         base = statistics.median(figures["baseline"][scheme])
         print(f"{scheme:7s} this {this:.4f}  baseline {base:.4f}  this / baseline "
               f"{this / base:.3f}")
+        if args.verbose:
+            for name in names:
+                print(f"        {name:8s} rounds: "
+                      + " ".join(f"{t:.4f}" for t in figures[name][scheme]))
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ import numba
 
 from robotprint import atomic
 from robotprint._kernel_cache import source_digest
-from robotprint.physics.registry import Composition, SlotLaws, qualified_name
+from robotprint.physics.registry import Composition, SlotLaws, Submodel, qualified_name
 
 _HERE = Path(__file__).resolve().parent
 _BEGIN = "# >>> composed model"
@@ -160,17 +160,41 @@ def _loop(composition: Composition, phase: str, signature: str, body: list[str])
     """A compiled function's head and the start of its loop over the rows ``todo[:count]``.
 
     Each slot's code and column offset is read once, before the loop (the compiler cannot
-    tell that writing the derivatives leaves them alone).
+    tell that writing the derivatives leaves them alone), and the chosen laws' parameters
+    (``p_<slot>_<option>``, tuples) once per run of rows of the same group: ``body`` must
+    begin by setting ``group``.
     """
     lines = ["", "", "@compiled_only", f"def {signature}:"]
+    reload = ["if group != current:", "    current = group"]
     for i, slot in enumerate(composition.slots):
         if (phase == "bed" and slot.kind != "heat") or slot.kind == "system":
             continue
         lines.append(f"    code_{i} = codes[{i}]")
-        if slot.kind != "field":
-            lines.append(f"    o_{i} = offsets[{i}]")
-    return lines + ["    for c in range(count):", "        row = todo[c]"] + [
-        f"        {line}" for line in body]
+        if slot.kind == "field":
+            continue
+        lines.append(f"    o_{i} = offsets[{i}]")
+        for sub in _acting(slot, phase):
+            name = _parameters_name(i, slot.options.index(sub))
+            zeros = ", ".join(["0.0"] * sub.size)
+            lines.append(f"    {name} = ({zeros},)" if sub.size == 1
+                         else f"    {name} = ({zeros})")
+            values = ", ".join(f"table[group, o_{i} + {m}]" for m in range(sub.size))
+            reload += [f"    if code_{i} == {slot.options.index(sub) + 1}:",
+                       f"        {name} = ({values},)" if sub.size == 1
+                       else f"        {name} = ({values})"]
+    lines += ["    current = -1", "    for c in range(count):", "        row = todo[c]"]
+    return lines + [f"        {line}" for line in body[:1] + reload + body[1:]]
+
+
+def _acting(slot: SlotLaws, phase: str) -> list[Submodel]:
+    """The options of a slot with a law that acts in ``phase`` (all of a force slot's)."""
+    if slot.kind != "heat":
+        return [sub for sub in slot.options if sub.law is not None]
+    return [sub for sub in slot.options if sub.law is not None and phase in sub.phases]
+
+
+def _parameters_name(slot_index: int, option_index: int) -> str:
+    return f"p_{slot_index}_{option_index + 1}"
 
 
 def _dispatch(i: int, slot: SlotLaws, phase: str | None, target: str, args: str) -> list[str]:
@@ -181,13 +205,11 @@ def _dispatch(i: int, slot: SlotLaws, phase: str | None, target: str, args: str)
     """
     lines = [f"        if code_{i} != 0:  # {slot.name}"]
     keyword = "if"
-    for j, sub in enumerate(slot.options):
-        if phase is not None and phase not in sub.phases:
-            continue
-        values = ", ".join(f"table[group, o_{i} + {m}]" for m in range(sub.size))
-        parameters = f"({values},)" if sub.size == 1 else f"({values})"
+    for sub in _acting(slot, phase or "flight"):
+        j = slot.options.index(sub)
         lines += [f"            {keyword} code_{i} == {j + 1}:  # {sub.name}",
-                  f"                {target} = {_law_name(i, j)}({args}, {parameters})"]
+                  f"                {target} = {_law_name(i, j)}({args}, "
+                  f"{_parameters_name(i, j)})"]
         keyword = "elif"
     zeros = ", ".join(["0.0"] * len(target.split(",")))
     lines += ["            else:", f"                {target} = {zeros}"]

@@ -94,21 +94,125 @@ def combine(count, todo, state, k, b, h, out):
 @compiled_only
 def error_norms(count, todo, state, new, k, h, tolerance, weights, out):
     """Max over components of |local error| / (atol + rtol |y|), theta with 1000 x tol."""
-    last = state.shape[1] - 1
     for c in range(count):
         r = todo[c]
-        worst = 0.0
-        for j in range(state.shape[1]):
-            e = 0.0
-            for m in range(weights.shape[0]):
-                e += weights[m] * k[r, m, j]
-            e = abs(h[r] * e)
-            atol = tolerance * 1000.0 if j == last else tolerance
-            scale = atol + tolerance * max(abs(state[r, j]), abs(new[r, j]))
-            ratio = e / scale
-            if not ratio <= worst:  # also catches NaN
-                worst = ratio if ratio == ratio else np.inf
-        out[r] = worst
+        out[r] = error_norm(r, state, new, k, h, tolerance, weights)[0]
+
+
+@compiled_only
+def error_norm(r, state, new, k, h, tolerance, weights):
+    """(norm, component) of row r's error estimate: the largest of |local error| /
+    (atol + rtol max(|y_old|, |y_new|)) over the components and the component that attains
+    it (-1 if none exceeds 0); inf, for a NaN, makes the step fail."""
+    last = state.shape[1] - 1
+    worst = 0.0
+    pick = -1
+    for j in range(state.shape[1]):
+        e = 0.0
+        for m in range(weights.shape[0]):
+            e += weights[m] * k[r, m, j]
+        e = abs(h[r] * e)
+        atol = tolerance * 1000.0 if j == last else tolerance
+        scale = atol + tolerance * max(abs(state[r, j]), abs(new[r, j]))
+        ratio = e / scale
+        if not ratio <= worst:  # also catches NaN
+            worst = ratio if ratio == ratio else np.inf
+            pick = j
+    return worst, pick
+
+
+@compiled_only
+def step_control(e):
+    """What the step-size controller makes of an error norm ``e``: (accepted, factor,
+    dfactor/de); the next step is ``factor`` times this one.
+
+    Accepted (e <= 1): ``min(5, max(0.2, 0.9 e^-1/5))``, 5 for e = 0; rejected: the same
+    capped at 1, or 1/4 for a norm that is not finite (its slope then 0).
+    """
+    if not np.isfinite(e):
+        return False, 0.25, 0.0
+    accepted = e <= 1.0
+    high = 5.0 if accepted else 1.0
+    if e == 0.0:
+        return accepted, high, 0.0
+    g = 0.9 * e**-0.2
+    factor = min(high, max(0.2, g))
+    slope = -0.2 * g / e if 0.2 < g < high else 0.0
+    return accepted, factor, slope
+
+
+@compiled_only
+def block_rows(size, dt):
+    """The bookkeeping of a block of ``size`` droplets, each starting with the step ``dt``:
+    (clocks, alive, fresh, active, todo, stopped).
+
+    clocks = (tau, h, step, last, n, evals, limit_steps): flight time reached (s), the
+    next step to try (s), the step being taken (s), whether it ends on the time limit,
+    steps taken, right-hand-side evaluations, (clamp schemes:) the time limit in steps;
+    alive: still in flight; fresh: ``k[r, 0]`` holds f(state[r]); active, todo, stopped:
+    lists of rows.
+    """
+    clocks = (np.zeros(size), np.full(size, dt), np.zeros(size), np.zeros(size, np.bool_),
+              np.zeros(size, np.int64), np.zeros(size, np.int64), np.zeros(size, np.int64))
+    return (clocks, np.zeros(size, np.bool_), np.zeros(size, np.bool_),
+            np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64))
+
+
+@compiled_only
+def start_checks(lo, size, alive, clamp, state, clocks, time_limit, max_steps, dt, out,
+                 active, stopped):
+    """The checks at the start of a step for the block's droplets in flight, and the size
+    of the step each takes.
+
+    A droplet stops, in this order, for its time limit, (``clamp``: for being at y <= 0,
+    put on y = 0 where it is,) and for ``max_steps`` steps taken; it is finished
+    (:func:`finish`) and its row listed in ``stopped``. The others are listed in
+    ``active`` with ``step`` set (and ``last``: the step ends on the time limit).
+    ``clocks`` is (tau, h, step, last, n, evals, limit_steps) of the block's rows. Returns
+    the two counts.
+    """
+    tau, h, step, last, n, evals, limit_steps = clocks
+    count = ZERO
+    stops = ZERO
+    for r in range(size):
+        if not alive[r]:
+            continue
+        i = lo + r
+        code = -1
+        if clamp:
+            if n[r] > limit_steps[r]:
+                code = _NOT_LANDED
+            elif state[r, 1] <= 0.0:
+                state[r, 1] = 0.0
+                code = _LANDED
+            elif n[r] >= max_steps:
+                code = _FAILED
+            step[r] = dt
+        else:
+            limit = time_limit[i]
+            if tau[r] >= limit * (1.0 - 1e-15):
+                code = _NOT_LANDED
+            elif n[r] >= max_steps:
+                code = _FAILED
+            last[r] = tau[r] + h[r] >= limit
+            step[r] = limit - tau[r] if last[r] else h[r]
+        if code >= 0:
+            finish(i, state, r, tau[r], n[r], evals[r], code, out, alive)
+            stopped[stops] = r
+            stops += 1
+        else:
+            active[count] = r
+            count += 1
+    return count, stops
+
+
+@compiled_only
+def finite_row(values, r):
+    """Whether every component of ``values[r]`` is finite."""
+    spread = 0.0  # zero if every component is finite, NaN if any is not
+    for j in range(values.shape[1]):
+        spread += values[r, j] - values[r, j]
+    return spread == 0.0
 
 
 # ---- the pixel field and the right-hand side ----------------------------------------------
@@ -152,21 +256,27 @@ def _locate_landing(row, state, h, a, b, k, first, groups, m, work, tmp, out):
     todo = np.full(1, row)
     size = np.zeros(state.shape[0])
     double = (m[0], m[1], m[2], m[3], m[4], m[5], m[6], np.bool_(False), m[8])
-    full = h[row]
-    lo, hi = 0.0, full
-    y_lo, y_hi = state[row, 1], out[row, 1]
-    sigma = full * y_lo / (y_lo - y_hi) if y_lo > y_hi else full
+    sigma, lo, hi = landing_bracket(state[row, 1], out[row, 1], h[row])
     evals = 0
     used = sigma
     for _ in range(60):
         size[row] = sigma
         evals += _one_step(todo, state, size, a, b, k, first, groups, double, work, tmp, out)
         used = sigma
-        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, full)
+        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row])
         if done:
             break
     out[row, 1] = 0.0
     return used, evals
+
+
+@compiled_only
+def landing_bracket(y_start, y_end, full):
+    """The landing search's first size and bracket, (sigma, lo, hi) in s, for a step of
+    ``full`` s from height ``y_start`` > 0 to ``y_end`` <= 0 (m): where the chord crosses
+    y = 0, within [0, full]."""
+    sigma = full * y_start / (y_start - y_end) if y_start > y_end else full
+    return sigma, 0.0, full
 
 
 @compiled_only
@@ -192,7 +302,9 @@ def landing_newton(y, vy, sigma, lo, hi, full):
 
 # ---- the block driver ---------------------------------------------------------------------------
 @compiled_only
-def _finish(i, state, row, flight_time, steps, evaluations, code, out):
+def finish(i, state, row, flight_time, steps, evaluations, code, out, alive):
+    """Droplet ``i`` (row ``row`` of the block) stops with ``state[row]`` and status ``code``:
+    its outcome is written and it leaves the block's droplets in flight (``alive``)."""
     final, flight, status, step_count, evaluation_count, _, _ = out
     for j in range(STATE):
         final[i, j] = state[row, j]
@@ -200,6 +312,22 @@ def _finish(i, state, row, flight_time, steps, evaluations, code, out):
     status[i] = code
     step_count[i] = steps
     evaluation_count[i] = evaluations
+    alive[row] = False
+
+
+@compiled_only
+def first_stages(count, active, fresh, todo, evals):
+    """The rows of ``active[:count]`` whose first stage is still to be evaluated (not
+    carried over from the last step, ``fresh``), into ``todo``; counts the evaluations and
+    returns how many."""
+    todo_count = ZERO
+    for c in range(count):
+        r = active[c]
+        if not fresh[r]:
+            todo[todo_count] = r
+            todo_count += 1
+            evals[r] += 1
+    return todo_count
 
 
 @compiled_only
@@ -217,19 +345,9 @@ def _run_block(lo, hi, drops, m, tab, settings, out):
     stage = np.empty((size, STATE))
     k = np.empty((size, width, STATE))
     err = np.zeros(size)
-    tau = np.zeros(size)  # flight time reached
-    h = np.full(size, dt)  # the next step to try
-    step = np.zeros(size)  # the step being taken
-    last = np.zeros(size, dtype=np.bool_)  # the step ends on the time limit
-    fresh = np.zeros(size, dtype=np.bool_)  # k[r, 0] holds f(state[r])
-    alive = np.zeros(size, dtype=np.bool_)
-    n = np.zeros(size, dtype=np.int64)
-    evals = np.zeros(size, dtype=np.int64)
-    limit_steps = np.zeros(size, dtype=np.int64)
-    active = np.empty(size, dtype=np.int64)
-    todo = np.empty(size, dtype=np.int64)
+    clocks, alive, fresh, active, todo, stopped = block_rows(size, dt)
+    tau, h, step, last, n, evals, limit_steps = clocks
     work = field_scratch(size, m[4])
-    remaining = 0
     for r in range(size):
         i = lo + r
         for j in range(STATE):
@@ -240,66 +358,36 @@ def _run_block(lo, hi, drops, m, tab, settings, out):
                                              ZERO)
         if state[r, 1] <= 0.0:
             state[r, 1] = 0.0
-            _finish(i, state, r, 0.0, ZERO, ZERO, _RELEASED_BELOW_BED, out)
+            finish(i, state, r, 0.0, ZERO, ZERO, _RELEASED_BELOW_BED, out, alive)
         else:
             alive[r] = True
-            remaining += 1
             limit_steps[r] = int(round(time_limit[i] / dt))
-    while remaining > 0:
+    while True:
         if cancel[0] != 0:
             return
         # 1. the checks at the start of a step, and its size
-        count = ZERO
-        for r in range(size):
-            if not alive[r]:
-                continue
-            i = lo + r
-            code = -1
-            if clamp:
-                if n[r] > limit_steps[r]:
-                    code = _NOT_LANDED
-                elif state[r, 1] <= 0.0:
-                    state[r, 1] = 0.0
-                    code = _LANDED
-                elif n[r] >= max_steps:
-                    code = _FAILED
-                step[r] = dt
-            else:
-                limit = time_limit[i]
-                if tau[r] >= limit * (1.0 - 1e-15):
-                    code = _NOT_LANDED
-                elif n[r] >= max_steps:
-                    code = _FAILED
-                last[r] = tau[r] + h[r] >= limit
-                step[r] = limit - tau[r] if last[r] else h[r]
-            if code >= 0:
-                _finish(i, state, r, tau[r], n[r], evals[r], code, out)
-                alive[r] = False
-                remaining -= 1
-            else:
-                active[count] = r
-                count += 1
+        count = start_checks(lo, size, alive, clamp, state, clocks, time_limit, max_steps, dt,
+                             out, active, stopped)[0]
         if count == 0:
             break
         # 2. the stages, each for the whole block at once
-        todo_count = ZERO
+        # (one call of the right-hand side for every stage: each call site is a copy of the
+        # composed laws in the compiled code)
+        todo_count = first_stages(count, active, fresh, todo, evals)
+        for s in range(width):
+            if s == 0:
+                rows, rows_count, at = todo, todo_count, state
+            elif s < stages:
+                stage_inputs(count, active, state, k, a, s, step, stage)
+                rows, rows_count, at = active, count, stage
+            else:  # first same as last: the next step's first stage, at the new state
+                combine(count, active, state, k, b, step, new)
+                rows, rows_count, at = active, count, new
+            field_rates(rows_count, rows, at, lo, groups, m, work, k, s)
+        if not fsal:
+            combine(count, active, state, k, b, step, new)
         for c in range(count):
-            r = active[c]
-            if not fresh[r]:
-                todo[todo_count] = r
-                todo_count += 1
-                evals[r] += 1
-        field_rates(todo_count, todo, state, lo, groups, m, work, k, ZERO)
-        for s in range(1, stages):
-            stage_inputs(count, active, state, k, a, s, step, stage)
-            field_rates(count, active, stage, lo, groups, m, work, k, s)
-        combine(count, active, state, k, b, step, new)
-        for c in range(count):
-            evals[active[c]] += stages - 1
-        if fsal:  # first same as last: the next step's first stage, at the new state
-            field_rates(count, active, new, lo, groups, m, work, k, stages)
-            for c in range(count):
-                evals[active[c]] += 1
+            evals[active[c]] += width - 1
         if adaptive:
             error_norms(count, active, state, new, k, step, tolerance, weights, err)
         # 3. accept or retry, check, land, record, move on
@@ -307,25 +395,14 @@ def _run_block(lo, hi, drops, m, tab, settings, out):
             r = active[c]
             i = lo + r
             if adaptive:
-                e = err[r]
-                if e > 1.0 or not np.isfinite(e):
-                    if np.isfinite(e):
-                        h[r] = step[r] * min(1.0, max(0.2, 0.9 * e**-0.2))
-                    else:
-                        h[r] = 0.25 * step[r]
+                accepted, factor, _ = step_control(err[r])
+                h[r] = step[r] * factor
+                if not accepted:
                     if h[r] < 1e-14 * max(tau[r], 1e-3):
-                        _finish(i, state, r, tau[r], n[r], evals[r], _FAILED, out)
-                        alive[r] = False
-                        remaining -= 1
+                        finish(i, state, r, tau[r], n[r], evals[r], _FAILED, out, alive)
                     continue
-                h[r] = step[r] * (min(5.0, max(0.2, 0.9 * e**-0.2)) if e > 0.0 else 5.0)
-            spread = 0.0  # zero if every component is finite, NaN if any is not
-            for j in range(STATE):
-                spread += new[r, j] - new[r, j]
-            if spread != 0.0:
-                _finish(i, state, r, tau[r], n[r], evals[r], _FAILED, out)
-                alive[r] = False
-                remaining -= 1
+            if not finite_row(new, r):
+                finish(i, state, r, tau[r], n[r], evals[r], _FAILED, out, alive)
                 continue
             n[r] += 1
             t0 = tau[r]
@@ -336,9 +413,7 @@ def _run_block(lo, hi, drops, m, tab, settings, out):
                 if record:
                     sample_count[i] = record_samples(state, new, r, t0, t0 + sigma, interval,
                                                      samples, i, sample_count[i])
-                _finish(i, new, r, t0 + sigma, n[r], evals[r], _LANDED, out)
-                alive[r] = False
-                remaining -= 1
+                finish(i, new, r, t0 + sigma, n[r], evals[r], _LANDED, out, alive)
                 continue
             if clamp:
                 tau[r] = n[r] * dt
@@ -356,9 +431,7 @@ def _run_block(lo, hi, drops, m, tab, settings, out):
                     k[r, 0, j] = k[r, stages, j]
             fresh[r] = fsal
             if new[r, 0] ** 2 + new[r, 1] ** 2 + new[r, 2] ** 2 > radius2:
-                _finish(i, new, r, tau[r], n[r], evals[r], _LEFT_DOMAIN, out)
-                alive[r] = False
-                remaining -= 1
+                finish(i, new, r, tau[r], n[r], evals[r], _LEFT_DOMAIN, out, alive)
         if not adaptive:  # every row still in flight took its step: new is the state
             state, new = new, state
 

@@ -31,9 +31,22 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from robotprint.integrate.driver import combine, error_norms, landing_newton, stage_inputs
+from robotprint.integrate.driver import (
+    block_rows,
+    combine,
+    error_norm,
+    error_norms,
+    finish,
+    finite_row,
+    first_stages,
+    landing_bracket,
+    landing_newton,
+    stage_inputs,
+    start_checks,
+    step_control,
+)
 from robotprint.integrate.standins import bed_rates, flight_rates  # noqa: F401
-from robotprint.integrate.status import FAILED, LANDED, LEFT_DOMAIN, NOT_LANDED, RELEASED_BELOW_BED
+from robotprint.integrate.status import FAILED, LANDED, LEFT_DOMAIN, RELEASED_BELOW_BED
 from robotprint.physics.coulomb import point_charge
 
 STATE = 7
@@ -305,19 +318,7 @@ def _error_tangents(count, todo, state, new, k, dstate, dnew, dk, h, dh, toleran
             out[r, d] = 0.0
         if not np.isfinite(err[r]) or err[r] == 0.0:
             continue
-        worst = 0.0
-        pick = -1
-        for j in range(state.shape[1]):
-            e = 0.0
-            for m in range(weights.shape[0]):
-                e += weights[m] * k[r, m, j]
-            e = abs(h[r] * e)
-            atol = tolerance * 1000.0 if j == last else tolerance
-            scale = atol + tolerance * max(abs(state[r, j]), abs(new[r, j]))
-            ratio = e / scale
-            if not ratio <= worst:
-                worst = ratio
-                pick = j
+        pick = error_norm(r, state, new, k, h, tolerance, weights)[1]
         if pick < 0:
             continue
         j = pick
@@ -339,15 +340,6 @@ def _error_tangents(count, todo, state, new, k, dstate, dnew, dk, h, dh, toleran
             d_error = sign * (dh[r, d] * sum_k + h[r] * t)
             d_big = dnew[r, j, d] if use_new else dstate[r, j, d]
             out[r, d] = (d_error - ratio * tolerance * sign_big * d_big) / scale
-
-
-@njit(error_model="numpy")
-def _factor_tangent(e, low, high):
-    """d/de of ``min(high, max(low, 0.9 e^-0.2))``."""
-    g = 0.9 * e**-0.2
-    if low < g < high:
-        return -0.2 * g / e
-    return 0.0
 
 
 # ---- landing ------------------------------------------------------------------------------------
@@ -383,10 +375,7 @@ def _locate_landing(row, state, dstate, h, a, b, k, dk, first, groups, m, sens, 
     # flags computed at run time: Numba compiles a callee anew for each constant argument
     with_tangents = dstate.shape[2] > 0
     without = not with_tangents
-    full = h[row]
-    lo, hi = 0.0, full
-    y_lo, y_hi = state[row, 1], out[row, 1]
-    sigma = full * y_lo / (y_lo - y_hi) if y_lo > y_hi else full
+    sigma, lo, hi = landing_bracket(state[row, 1], out[row, 1], h[row])
     evals = 0
     used = sigma
     for _ in range(60):
@@ -394,7 +383,7 @@ def _locate_landing(row, state, dstate, h, a, b, k, dk, first, groups, m, sens, 
         evals += _one_step(todo, state, dstate, size, dsize, a, b, k, dk, first, groups, m,
                            sens, without, work, tmp, dtmp, out, dout)
         used = sigma
-        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, full)
+        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row])
         if done:
             break
     size[row] = used
@@ -414,19 +403,22 @@ def _locate_landing(row, state, dstate, h, a, b, k, dk, first, groups, m, sens, 
 
 # ---- the block driver ---------------------------------------------------------------------------
 @njit(error_model="numpy")
-def _finish(i, state, dstate, row, flight_time, dtau, steps, evaluations, code, out, dout):
-    final, flight, status, step_count, evaluation_count, _, _ = out
+def _finish(i, state, dstate, row, flight_time, dtau, steps, evaluations, code, out, dout,
+            alive):
+    """:func:`~robotprint.integrate.driver.finish`, with the derivatives."""
+    finish(i, state, row, flight_time, steps, evaluations, code, out, alive)
+    _finish_tangents(i, dstate, row, dtau, dout)
+
+
+@njit(error_model="numpy")
+def _finish_tangents(i, dstate, row, dtau, dout):
+    """The derivatives of droplet ``i``'s outcome, from row ``row`` of the block."""
     dfinal, dflight = dout
     for j in range(STATE):
-        final[i, j] = state[row, j]
         for d in range(dfinal.shape[2]):
             dfinal[i, j, d] = dstate[row, j, d]
     for d in range(dflight.shape[1]):
         dflight[i, d] = dtau[row, d]
-    flight[i] = flight_time
-    status[i] = code
-    step_count[i] = steps
-    evaluation_count[i] = evaluations
 
 
 @njit(error_model="numpy")
@@ -458,23 +450,14 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
     dk = np.zeros((size, width, STATE, d1))
     err = np.zeros(size)
     derr = np.zeros((size, d1))
-    tau = np.zeros(size)
+    clocks, alive, fresh, active, todo, stopped = block_rows(size, dt)
+    tau, h, step, last, n, evals, _ = clocks
     dtau = np.zeros((size, d1))
-    h = np.full(size, dt)
     dh = np.zeros((size, d1))
-    step = np.zeros(size)
     dstep = np.zeros((size, d1))
     dsigma = np.zeros(directions)
-    last = np.zeros(size, dtype=np.bool_)
-    fresh = np.zeros(size, dtype=np.bool_)
-    alive = np.zeros(size, dtype=np.bool_)
-    n = np.zeros(size, dtype=np.int64)
-    evals = np.zeros(size, dtype=np.int64)
-    active = np.empty(size, dtype=np.int64)
-    todo = np.empty(size, dtype=np.int64)
     work = _scratch(size, directions, m[1].shape[0], sens.columns.shape[0], m[1].shape[1])
     tangent = d1 > 0  # a flag computed at run time (see _locate_landing)
-    remaining = 0
     for r in range(size):
         i = lo + r
         for j in range(STATE):
@@ -486,63 +469,44 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
             for d in range(d1):
                 dstate[r, 1, d] = 0.0
             _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], RELEASED_BELOW_BED, out,
-                    dout)
+                    dout, alive)
         else:
             alive[r] = True
-            remaining += 1
-    while remaining > 0:
+    while True:
         if cancel[0] != 0:
             return
         # 1. the checks at the start of a step, and its size
-        count = np.int64(0)  # typed int64 from the start: Numba would otherwise compile the
-        # callees for the constant 0 first (see _locate_landing)
-        for r in range(size):
-            if not alive[r]:
-                continue
-            i = lo + r
-            code = -1
-            limit = time_limit[i]
-            if tau[r] >= limit * (1.0 - 1e-15):
-                code = NOT_LANDED
-            elif n[r] >= max_steps:
-                code = FAILED
-            last[r] = tau[r] + h[r] >= limit
-            step[r] = limit - tau[r] if last[r] else h[r]
+        count, stops = start_checks(lo, size, alive, clamp, state, clocks, time_limit,
+                                    max_steps, dt, out, active, stopped)
+        for c in range(stops):
+            _finish_tangents(lo + stopped[c], dstate, stopped[c], dtau, dout)
+        for c in range(count):
+            r = active[c]
             for d in range(d1):
                 dstep[r, d] = -dtau[r, d] if last[r] else dh[r, d]
-            if code >= 0:
-                _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], code, out, dout)
-                alive[r] = False
-                remaining -= 1
-            else:
-                active[count] = r
-                count += 1
         if count == 0:
             break
         # 2. the stages, each for the whole block at once, with their derivatives
-        todo_count = np.int64(0)
-        for c in range(count):
-            r = active[c]
-            if not fresh[r]:
-                todo[todo_count] = r
-                todo_count += 1
-                evals[r] += 1
-        for s in range(stages):  # s a variable, not a constant: one signature of _rates
+        todo_count = first_stages(count, active, fresh, todo, evals)
+        # one call of _rates for every stage, as in the forward driver (s a variable, not
+        # a constant: one signature)
+        for s in range(width):
             if s == 0:
-                _rates(todo_count, todo, state, dstate, lo, groups, m, sens, tangent, work, k,
-                       dk, s)
-                continue
-            stage_inputs(count, active, state, k, a, s, step, stage)
-            _stage_tangents(count, active, k, dstate, dk, a, s, step, dstep, dstage)
-            _rates(count, active, stage, dstage, lo, groups, m, sens, tangent, work, k, dk, s)
-        combine(count, active, state, k, b, step, new)
-        _combine_tangents(count, active, k, dstate, dk, b, step, dstep, dnew)
+                rows, rows_count, at, dat = todo, todo_count, state, dstate
+            elif s < stages:
+                stage_inputs(count, active, state, k, a, s, step, stage)
+                _stage_tangents(count, active, k, dstate, dk, a, s, step, dstep, dstage)
+                rows, rows_count, at, dat = active, count, stage, dstage
+            else:  # first same as last
+                combine(count, active, state, k, b, step, new)
+                _combine_tangents(count, active, k, dstate, dk, b, step, dstep, dnew)
+                rows, rows_count, at, dat = active, count, new, dnew
+            _rates(rows_count, rows, at, dat, lo, groups, m, sens, tangent, work, k, dk, s)
+        if not fsal:
+            combine(count, active, state, k, b, step, new)
+            _combine_tangents(count, active, k, dstate, dk, b, step, dstep, dnew)
         for c in range(count):
-            evals[active[c]] += stages - 1
-        if fsal:
-            _rates(count, active, new, dnew, lo, groups, m, sens, tangent, work, k, dk, stages)
-            for c in range(count):
-                evals[active[c]] += 1
+            evals[active[c]] += width - 1
         if adaptive:
             error_norms(count, active, state, new, k, step, tolerance, weights, err)
             _error_tangents(count, active, state, new, k, dstate, dnew, dk, step, dstep,
@@ -552,41 +516,17 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
             r = active[c]
             i = lo + r
             if adaptive:
-                e = err[r]
-                if e > 1.0 or not np.isfinite(e):
-                    if np.isfinite(e):
-                        factor = min(1.0, max(0.2, 0.9 * e**-0.2))
-                        slope = _factor_tangent(e, 0.2, 1.0)
-                        for d in range(d1):
-                            dh[r, d] = dstep[r, d] * factor + step[r] * slope * derr[r, d]
-                        h[r] = step[r] * factor
-                    else:
-                        for d in range(d1):
-                            dh[r, d] = 0.25 * dstep[r, d]
-                        h[r] = 0.25 * step[r]
-                    if h[r] < 1e-14 * max(tau[r], 1e-3):
-                        _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], FAILED,
-                                out, dout)
-                        alive[r] = False
-                        remaining -= 1
-                    continue
-                if e > 0.0:
-                    factor = min(5.0, max(0.2, 0.9 * e**-0.2))
-                    slope = _factor_tangent(e, 0.2, 5.0)
-                else:
-                    factor = 5.0
-                    slope = 0.0
+                accepted, factor, slope = step_control(err[r])
                 for d in range(d1):
                     dh[r, d] = dstep[r, d] * factor + step[r] * slope * derr[r, d]
                 h[r] = step[r] * factor
-            finite = True
-            for j in range(STATE):
-                if not np.isfinite(new[r, j]):
-                    finite = False
-            if not finite or not _finite(dnew, r):
-                _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], FAILED, out, dout)
-                alive[r] = False
-                remaining -= 1
+                if not accepted:
+                    if h[r] < 1e-14 * max(tau[r], 1e-3):
+                        _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], FAILED,
+                                out, dout, alive)
+                    continue
+            if not finite_row(new, r) or not _finite(dnew, r):
+                _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], FAILED, out, dout, alive)
                 continue
             n[r] += 1
             t0 = tau[r]
@@ -597,9 +537,7 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
                 for d in range(directions):
                     dtau[r, d] += dsigma[d]
                 code = LANDED if _finite(dnew, r) else FAILED
-                _finish(i, new, dnew, r, t0 + sigma, dtau, n[r], evals[r], code, out, dout)
-                alive[r] = False
-                remaining -= 1
+                _finish(i, new, dnew, r, t0 + sigma, dtau, n[r], evals[r], code, out, dout, alive)
                 continue
             tau[r] = time_limit[i] if last[r] else t0 + step[r]
             for d in range(d1):
@@ -616,9 +554,7 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
             fresh[r] = fsal
             if state[r, 0] ** 2 + state[r, 1] ** 2 + state[r, 2] ** 2 > radius2:
                 _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], LEFT_DOMAIN, out,
-                        dout)
-                alive[r] = False
-                remaining -= 1
+                        dout, alive)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -370,8 +370,14 @@ class Composition:
 
 def composition() -> Composition:
     """The composition of everything registered now."""
-    return Composition(tuple(SlotLaws(s.name, s.kind, tuple(s.options.values()))
-                             for s in SLOTS.values()))
+    global _LAST
+    slots = tuple(SlotLaws(s.name, s.kind, tuple(s.options.values())) for s in SLOTS.values())
+    if _LAST is None or _LAST.slots != slots:  # every run asks: its digest is kept
+        _LAST = Composition(slots)
+    return _LAST
+
+
+_LAST: Composition | None = None
 
 
 def qualified_name(law: Any) -> str:
