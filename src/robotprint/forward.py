@@ -183,7 +183,10 @@ def deposits_of(result: Result, many: ManyOutcome) -> Deposits:
     if temperature is None:
         temperature = result.final_temperature.copy()
     else:
-        temperature = np.where(landed, temperature, result.final_temperature)
+        # a droplet still in flight (or failed) at the end keeps its last state's
+        # temperature; asking final_temperature would also cool every deposit on its own,
+        # N times T / BED_STEP evaluations, only to be replaced by the network's
+        temperature = np.where(landed, temperature, result.landing_temperature)
         result._final_temperature = temperature
     return Deposits(position=result.landing_position, landed=landed,
                     landing_time=result.landing_time, radius=result.scenario.droplet.radius,
