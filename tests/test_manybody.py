@@ -249,6 +249,21 @@ def test_touching_deposits_conduct_heat_between_them_and_into_the_bed():
     assert many.temperature == pytest.approx(expected, abs=0.06)
 
 
+def test_droplets_still_in_flight_at_the_end_keep_their_flight_temperature():
+    """A stacked print's structure takes the heat network's temperatures for its deposits
+    and, for the droplets still in flight when the run ends, their temperature in flight:
+    the same as a print without stacking gives them (they have touched nothing)."""
+    cooling = {"physics.convection": "fixed", "physics.radiation": "on",
+               "numerics.duration": 0.3}
+    stacked = rp.simulate(scenario(**cooling, **{"physics.deposition": "stack"}))
+    point = rp.simulate(scenario(**cooling))
+    flying = ~stacked.landed
+    assert flying.sum() > 10 and np.array_equal(flying, ~point.landed)
+    theta = stacked.deposits.temperature[flying]
+    assert np.all(theta < 400.0 - 1e-3)  # they cooled in flight: not the release value
+    np.testing.assert_allclose(theta, point.final_temperature[flying], rtol=0, atol=1e-9)
+
+
 def test_interactions_shift_the_assignments_landings_by_little():
     sc = rp.load_scenario("assignment", ["numerics.duration=0.2", "numerics.settling_time=0.4",
                                          "numerics.scheme=rk4"])

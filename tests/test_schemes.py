@@ -290,8 +290,15 @@ def test_droplets_of_many_designs_in_one_call_equal_one_design_at_a_time(small):
     groups = np.repeat(np.arange(3), alone[0].count)
     out = integrate(pack_groups(cases), scheme, Droplets(states, limits, groups),
                     settings_for(small.numerics))
-    np.testing.assert_array_equal(out.final[:, :3],
-                                  np.concatenate([a.landing_position for a in alone]))
+    expected = np.concatenate([a.landing_position for a in alone])
+    np.testing.assert_array_equal(out.final[:, :3], expected)
+    # designs mixed in any order within a block (each law's parameters are read anew
+    # whenever the design changes from one droplet to the next)
+    order = np.random.default_rng(0).permutation(groups.size)
+    mixed = integrate(pack_groups(cases), scheme,
+                      Droplets(states[order], limits[order], groups[order]),
+                      settings_for(small.numerics))
+    np.testing.assert_array_equal(mixed.final[:, :3], expected[order])
 
 
 def test_dopri5_meets_its_accuracy_target_on_the_assignment(assignment):
