@@ -141,80 +141,6 @@ def step_control(e):
     return accepted, factor, slope
 
 
-@compiled_only
-def block_rows(size, dt):
-    """The bookkeeping of a block of ``size`` droplets, each starting with the step ``dt``:
-    (clocks, alive, fresh, active, todo, stopped).
-
-    clocks = (tau, h, step, last, n, evals, limit_steps): flight time reached (s), the
-    next step to try (s), the step being taken (s), whether it ends on the time limit,
-    steps taken, right-hand-side evaluations, (clamp schemes:) the time limit in steps;
-    alive: still in flight; fresh: ``k[r, 0]`` holds f(state[r]); active, todo, stopped:
-    lists of rows.
-    """
-    clocks = (np.zeros(size), np.full(size, dt), np.zeros(size), np.zeros(size, np.bool_),
-              np.zeros(size, np.int64), np.zeros(size, np.int64), np.zeros(size, np.int64))
-    return (clocks, np.zeros(size, np.bool_), np.zeros(size, np.bool_),
-            np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64))
-
-
-@compiled_only
-def start_checks(lo, size, alive, clamp, state, clocks, time_limit, max_steps, dt, out,
-                 active, stopped):
-    """The checks at the start of a step for the block's droplets in flight, and the size
-    of the step each takes.
-
-    A droplet stops, in this order, for its time limit, (``clamp``: for being at y <= 0,
-    put on y = 0 where it is,) and for ``max_steps`` steps taken; it is finished
-    (:func:`finish`) and its row listed in ``stopped``. The others are listed in
-    ``active`` with ``step`` set (and ``last``: the step ends on the time limit).
-    ``clocks`` is (tau, h, step, last, n, evals, limit_steps) of the block's rows. Returns
-    the two counts.
-    """
-    tau, h, step, last, n, evals, limit_steps = clocks
-    count = ZERO
-    stops = ZERO
-    for r in range(size):
-        if not alive[r]:
-            continue
-        i = lo + r
-        code = -1
-        if clamp:
-            if n[r] > limit_steps[r]:
-                code = _NOT_LANDED
-            elif state[r, 1] <= 0.0:
-                state[r, 1] = 0.0
-                code = _LANDED
-            elif n[r] >= max_steps:
-                code = _FAILED
-            step[r] = dt
-        else:
-            limit = time_limit[i]
-            if tau[r] >= limit * (1.0 - 1e-15):
-                code = _NOT_LANDED
-            elif n[r] >= max_steps:
-                code = _FAILED
-            last[r] = tau[r] + h[r] >= limit
-            step[r] = limit - tau[r] if last[r] else h[r]
-        if code >= 0:
-            finish(i, state, r, tau[r], n[r], evals[r], code, out, alive)
-            stopped[stops] = r
-            stops += 1
-        else:
-            active[count] = r
-            count += 1
-    return count, stops
-
-
-@compiled_only
-def finite_row(values, r):
-    """Whether every component of ``values[r]`` is finite."""
-    spread = 0.0  # zero if every component is finite, NaN if any is not
-    for j in range(values.shape[1]):
-        spread += values[r, j] - values[r, j]
-    return spread == 0.0
-
-
 # ---- the pixel field and the right-hand side ----------------------------------------------
 @compiled_only
 def field_rates(count, todo, state, first, groups, m, work, k, stage):
@@ -301,6 +227,80 @@ def landing_newton(y, vy, sigma, lo, hi, full):
 
 
 # ---- the block driver ---------------------------------------------------------------------------
+@compiled_only
+def block_rows(size, dt):
+    """The bookkeeping of a block of ``size`` droplets, each starting with the step ``dt``:
+    (clocks, alive, fresh, active, todo, stopped).
+
+    clocks = (tau, h, step, last, n, evals, limit_steps): flight time reached (s), the
+    next step to try (s), the step being taken (s), whether it ends on the time limit,
+    steps taken, right-hand-side evaluations, (clamp schemes:) the time limit in steps;
+    alive: still in flight; fresh: ``k[r, 0]`` holds f(state[r]); active, todo, stopped:
+    lists of rows.
+    """
+    clocks = (np.zeros(size), np.full(size, dt), np.zeros(size), np.zeros(size, np.bool_),
+              np.zeros(size, np.int64), np.zeros(size, np.int64), np.zeros(size, np.int64))
+    return (clocks, np.zeros(size, np.bool_), np.zeros(size, np.bool_),
+            np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64))
+
+
+@compiled_only
+def start_checks(lo, size, alive, clamp, state, clocks, time_limit, max_steps, dt, out,
+                 active, stopped):
+    """The checks at the start of a step for the block's droplets in flight, and the size
+    of the step each takes.
+
+    A droplet stops, in this order, for its time limit, (``clamp``: for being at y <= 0,
+    put on y = 0 where it is,) and for ``max_steps`` steps taken; it is finished
+    (:func:`finish`) and its row listed in ``stopped``. The others are listed in
+    ``active`` with ``step`` set (and ``last``: the step ends on the time limit).
+    ``clocks`` is (tau, h, step, last, n, evals, limit_steps) of the block's rows. Returns
+    the two counts.
+    """
+    tau, h, step, last, n, evals, limit_steps = clocks
+    count = ZERO
+    stops = ZERO
+    for r in range(size):
+        if not alive[r]:
+            continue
+        i = lo + r
+        code = -1
+        if clamp:
+            if n[r] > limit_steps[r]:
+                code = _NOT_LANDED
+            elif state[r, 1] <= 0.0:
+                state[r, 1] = 0.0
+                code = _LANDED
+            elif n[r] >= max_steps:
+                code = _FAILED
+            step[r] = dt
+        else:
+            limit = time_limit[i]
+            if tau[r] >= limit * (1.0 - 1e-15):
+                code = _NOT_LANDED
+            elif n[r] >= max_steps:
+                code = _FAILED
+            last[r] = tau[r] + h[r] >= limit
+            step[r] = limit - tau[r] if last[r] else h[r]
+        if code >= 0:
+            finish(i, state, r, tau[r], n[r], evals[r], code, out, alive)
+            stopped[stops] = r
+            stops += 1
+        else:
+            active[count] = r
+            count += 1
+    return count, stops
+
+
+@compiled_only
+def finite_row(values, r):
+    """Whether every component of ``values[r]`` is finite."""
+    spread = 0.0  # zero if every component is finite, NaN if any is not
+    for j in range(values.shape[1]):
+        spread += values[r, j] - values[r, j]
+    return spread == 0.0
+
+
 @compiled_only
 def finish(i, state, row, flight_time, steps, evaluations, code, out, alive):
     """Droplet ``i`` (row ``row`` of the block) stops with ``state[row]`` and status ``code``:
