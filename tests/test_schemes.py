@@ -14,6 +14,7 @@ from scipy.optimize import brentq
 
 import robotprint as rp
 from conftest import fit_slope, gravity_only
+from robotprint.errors import InputError
 from robotprint.forward import initial_states
 from robotprint.freefall import freefall_landing
 from robotprint.integrate import SCHEMES, Droplets, Scheme, derivatives, integrate, settings_for
@@ -411,3 +412,22 @@ def test_every_landing_is_on_the_bed_exactly(small):
         res = rp.simulate(small, scheme=scheme)
         assert res.landed.sum() > 50, scheme
         assert (res.landing_position[res.landed, 1] == 0.0).all(), scheme
+
+
+def test_a_clamp_scheme_with_an_error_estimate_is_refused():
+    """The clamp takes the step dt whatever the error estimate says: such a scheme would
+    silently ignore its tolerance, so registering it is an input error."""
+    euler_heun = Scheme("euler-heun-clamp", 1, np.array([[0.0, 0.0], [1.0, 0.0]]),
+                        np.array([1.0, 0.0]), np.array([0.5, -0.5]), "clamp", "(test)")
+    with pytest.raises(InputError, match="'clamp' landing takes fixed steps"):
+        register_scheme(euler_heun)
+    assert "euler-heun-clamp" not in SCHEMES
+
+
+def test_the_clamp_reaches_the_driver_as_none():
+    """The compiled driver leaves out the landing search and the step control where the
+    tableau's ``locate`` is None (the clamp), and keeps them for the other schemes."""
+    seed, rk4, dopri5 = (SCHEMES[name].tableau for name in ("seed", "rk4", "dopri5"))
+    assert seed.locate is None and not seed.adaptive
+    assert rk4.locate is True and not rk4.adaptive
+    assert dopri5.locate is True and dopri5.adaptive and dopri5.error.shape == (7,)

@@ -101,13 +101,13 @@ def error_norms(count, todo, state, new, k, h, tolerance, weights, out):
 
 @compiled_only
 def error_norm(r, state, new, k, h, tolerance, weights):
-    """(norm, component) of row r's error estimate: the largest of |local error| /
-    (atol + rtol max(|y_old|, |y_new|)) over the components and the component that attains
-    it (-1 if none exceeds 0); inf, for a NaN, makes the step fail."""
-    last = state.shape[1] - 1
+    """(norm, component) of row r's error estimate, for droplets' states: the largest of
+    |local error| / (atol + rtol max(|y_old|, |y_new|)) over the components and the
+    component that attains it (-1 if none exceeds 0); inf, for a NaN, makes the step fail."""
+    last = STATE - 1
     worst = 0.0
     pick = -1
-    for j in range(state.shape[1]):
+    for j in range(STATE):
         e = 0.0
         for m in range(weights.shape[0]):
             e += weights[m] * k[r, m, j]
@@ -235,32 +235,38 @@ def block_rows(size, dt):
     clocks = (tau, h, step, last, n, evals, limit_steps): flight time reached (s), the
     next step to try (s), the step being taken (s), whether it ends on the time limit,
     steps taken, right-hand-side evaluations, (clamp schemes:) the time limit in steps;
-    alive: still in flight; fresh: ``k[r, 0]`` holds f(state[r]); active, todo, stopped:
-    lists of rows.
+    alive: still in flight; fresh: ``k[r, 0]`` holds f(state[r]); active (at first every
+    row, see :func:`start_checks`), todo, stopped: lists of rows.
     """
     clocks = (np.zeros(size), np.full(size, dt), np.zeros(size), np.zeros(size, np.bool_),
               np.zeros(size, np.int64), np.zeros(size, np.int64), np.zeros(size, np.int64))
     return (clocks, np.zeros(size, np.bool_), np.zeros(size, np.bool_),
-            np.empty(size, np.int64), np.empty(size, np.int64), np.empty(size, np.int64))
+            np.arange(size), np.empty(size, np.int64), np.empty(size, np.int64))
 
 
 @compiled_only
-def start_checks(lo, size, alive, clamp, state, clocks, time_limit, max_steps, dt, out,
+def start_checks(lo, live, alive, clamp, state, clocks, time_limit, max_steps, dt, out,
                  active, stopped):
     """The checks at the start of a step for the block's droplets in flight, and the size
     of the step each takes.
 
+    The rows checked are those of ``active[:live]`` still ``alive``: the rows that took the
+    last step (at first, every row). Going through these rather than all the block's rows
+    keeps finished droplets out of the loop, and its branches predictable.
+
     A droplet stops, in this order, for its time limit, (``clamp``: for being at y <= 0,
     put on y = 0 where it is,) and for ``max_steps`` steps taken; it is finished
     (:func:`finish`) and its row listed in ``stopped``. The others are listed in
-    ``active`` with ``step`` set (and ``last``: the step ends on the time limit).
+    ``active`` (in place, in the same order) with ``step`` set (and ``last``: the step ends
+    on the time limit).
     ``clocks`` is (tau, h, step, last, n, evals, limit_steps) of the block's rows. Returns
     the two counts.
     """
     tau, h, step, last, n, evals, limit_steps = clocks
     count = ZERO
     stops = ZERO
-    for r in range(size):
+    for c in range(live):
+        r = active[c]
         if not alive[r]:
             continue
         i = lo + r
@@ -294,9 +300,9 @@ def start_checks(lo, size, alive, clamp, state, clocks, time_limit, max_steps, d
 
 @compiled_only
 def finite_row(values, r):
-    """Whether every component of ``values[r]`` is finite."""
+    """Whether every component of the droplet's state ``values[r]`` is finite."""
     spread = 0.0  # zero if every component is finite, NaN if any is not
-    for j in range(values.shape[1]):
+    for j in range(STATE):
         spread += values[r, j] - values[r, j]
     return spread == 0.0
 
@@ -331,9 +337,12 @@ def first_stages(count, active, fresh, todo, evals):
 
 
 @compiled_only
-def _run_block(lo, hi, drops, m, tab, settings, out):
+def _run_block(lo, hi, drops, m, tab, locate, settings, out):
+    # locate: tab's, passed on its own because Numba decides `is None` branches while
+    # compiling only on a function's own arguments (see Tableau); a clamp scheme takes
+    # fixed steps, so `locate is not None and adaptive` leaves out the step control too
     initial, time_limit, groups = drops
-    a, b, weights, adaptive, fsal, clamp = tab
+    a, b, weights, adaptive, fsal, _ = tab
     dt, tolerance, max_steps, interval, radius2, _, cancel = settings
     samples, sample_count = out.samples, out.sample_count
     size = hi - lo
@@ -362,12 +371,14 @@ def _run_block(lo, hi, drops, m, tab, settings, out):
         else:
             alive[r] = True
             limit_steps[r] = int(round(time_limit[i] / dt))
+    live = size
     while True:
         if cancel[0] != 0:
             return
         # 1. the checks at the start of a step, and its size
-        count = start_checks(lo, size, alive, clamp, state, clocks, time_limit, max_steps, dt,
-                             out, active, stopped)[0]
+        count = start_checks(lo, live, alive, locate is None, state, clocks, time_limit,
+                             max_steps, dt, out, active, stopped)[0]
+        live = count
         if count == 0:
             break
         # 2. the stages, each for the whole block at once
@@ -388,13 +399,13 @@ def _run_block(lo, hi, drops, m, tab, settings, out):
             combine(count, active, state, k, b, step, new)
         for c in range(count):
             evals[active[c]] += width - 1
-        if adaptive:
+        if locate is not None and adaptive:
             error_norms(count, active, state, new, k, step, tolerance, weights, err)
         # 3. accept or retry, check, land, record, move on
         for c in range(count):
             r = active[c]
             i = lo + r
-            if adaptive:
+            if locate is not None and adaptive:
                 accepted, factor, _ = step_control(err[r])
                 h[r] = step[r] * factor
                 if not accepted:
@@ -406,24 +417,25 @@ def _run_block(lo, hi, drops, m, tab, settings, out):
                 continue
             n[r] += 1
             t0 = tau[r]
-            if not clamp and new[r, 1] <= 0.0:
-                sigma, extra = _locate_landing(r, state, step, a, b, k, lo, groups, m, work,
-                                               stage, new)
-                evals[r] += extra
-                if record:
-                    sample_count[i] = record_samples(state, new, r, t0, t0 + sigma, interval,
-                                                     samples, i, sample_count[i])
-                finish(i, new, r, t0 + sigma, n[r], evals[r], _LANDED, out, alive)
-                continue
-            if clamp:
+            if locate is None:
                 tau[r] = n[r] * dt
+                t1 = tau[r]
             else:
+                if new[r, 1] <= 0.0:
+                    sigma, extra = _locate_landing(r, state, step, a, b, k, lo, groups, m,
+                                                   work, stage, new)
+                    evals[r] += extra
+                    if record:
+                        sample_count[i] = record_samples(state, new, r, t0, t0 + sigma,
+                                                         interval, samples, i, sample_count[i])
+                    finish(i, new, r, t0 + sigma, n[r], evals[r], _LANDED, out, alive)
+                    continue
                 tau[r] = time_limit[i] if last[r] else t0 + step[r]
+                t1 = t0 + step[r]
             if record:
-                sample_count[i] = record_samples(state, new, r, t0,
-                                                 tau[r] if clamp else t0 + step[r], interval,
-                                                 samples, i, sample_count[i])
-            if adaptive:  # a fixed step moves every row on: the arrays swap below instead
+                sample_count[i] = record_samples(state, new, r, t0, t1, interval, samples, i,
+                                                 sample_count[i])
+            if adaptive:  # a fixed step moves every row on: the arrays swap below
                 for j in range(STATE):
                     state[r, j] = new[r, j]
             if fsal:
@@ -454,7 +466,8 @@ def run_blocks(first, last, block, drops, model, tab, settings, out):
     for blk in range(first, last):
         if settings.cancel[0] != 0:
             return
-        _run_block(blk * block, min(count, (blk + 1) * block), drops, m, tab, settings, out)
+        _run_block(blk * block, min(count, (blk + 1) * block), drops, m, tab, tab.locate,
+                   settings, out)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

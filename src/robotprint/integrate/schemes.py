@@ -43,7 +43,13 @@ class Tableau(NamedTuple):
     error : (s,) or (s + 1,) float64, weights of the error estimate; (0,) for none
     adaptive : bool, whether the step adapts to the error estimate
     fsal : bool, whether the stage at the new state is the next step's first
-    clamp : bool, the printed solution's landing rule instead of locating the landing
+    locate : True where the landing is located inside the step; None for the printed
+        solution's clamp (a fixed step)
+
+    None rather than False: the compiled driver branches on ``locate is None``, which
+    Numba decides while compiling, so the driver of a clamp scheme is compiled without
+    the landing search and the step-size control, and once for the clamp schemes and
+    once for the others.
     """
 
     a: np.ndarray
@@ -51,7 +57,7 @@ class Tableau(NamedTuple):
     error: np.ndarray
     adaptive: bool
     fsal: bool
-    clamp: bool
+    locate: bool | None
 
 
 @dataclass(frozen=True)
@@ -78,7 +84,7 @@ class Scheme:
         return Tableau(np.ascontiguousarray(self.a, dtype=float),
                        np.ascontiguousarray(self.b, dtype=float),
                        np.ascontiguousarray(self.error, dtype=float), self.adaptive,
-                       self.fsal, self.landing == "clamp")
+                       self.fsal, True if self.landing == "locate" else None)
 
     def fixed_step(self) -> Scheme:
         """The same stepper at the fixed step ``numerics.dt`` (for convergence studies)."""
@@ -100,6 +106,9 @@ def register_scheme(scheme: Scheme) -> None:
                          "with fsal, or none")
     if scheme.landing not in ("locate", "clamp"):
         raise InputError(f"scheme {scheme.name}: landing must be 'locate' or 'clamp'")
+    if scheme.landing == "clamp" and scheme.error.size:
+        raise InputError(f"scheme {scheme.name}: a 'clamp' landing takes fixed steps: "
+                         "'error' must be empty")
     SCHEMES[scheme.name] = scheme
 
 

@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from robotprint.integrate.driver import (
+    STATE,
     block_rows,
     combine,
     error_norm,
@@ -49,7 +50,6 @@ from robotprint.integrate.standins import bed_rates, flight_rates  # noqa: F401
 from robotprint.integrate.status import FAILED, LANDED, LEFT_DOMAIN, RELEASED_BELOW_BED
 from robotprint.physics.coulomb import point_charge
 
-STATE = 7
 #: Imaginary step of the complex-step derivatives (relative to the perturbed value, or
 #: absolute for a state component or a zero): far below any scale of the laws, so the
 #: derivative is exact to rounding.
@@ -433,7 +433,8 @@ def _finite(dstate, row):
 @njit(error_model="numpy")
 def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
     initial, time_limit, groups = drops
-    a, b, weights, adaptive, fsal, clamp = tab
+    a, b, weights, adaptive, fsal, locate = tab
+    clamp = locate is None
     dt, tolerance, max_steps, _, radius2, _, cancel = settings
     size = hi - lo
     stages = b.shape[0]
@@ -472,12 +473,14 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
                     dout, alive)
         else:
             alive[r] = True
+    live = size
     while True:
         if cancel[0] != 0:
             return
         # 1. the checks at the start of a step, and its size
-        count, stops = start_checks(lo, size, alive, clamp, state, clocks, time_limit,
+        count, stops = start_checks(lo, live, alive, clamp, state, clocks, time_limit,
                                     max_steps, dt, out, active, stopped)
+        live = count
         for c in range(stops):
             _finish_tangents(lo + stopped[c], dstate, stopped[c], dtau, dout)
         for c in range(count):

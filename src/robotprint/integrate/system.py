@@ -26,15 +26,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from robotprint.integrate.driver import combine, stage_inputs
+from robotprint.integrate.driver import STATE, combine, stage_inputs
 from robotprint.integrate.recording import record_samples
 from robotprint.integrate.standins import bed_rates, flight_rates  # noqa: F401
 from robotprint.physics.contact import contact_force
 from robotprint.physics.coulomb import bed_field, field_scratch
 from robotprint.physics.interactions import direct_field
 from robotprint.physics.thermal import conduction
-
-STATE = 7
 
 # >>> composed model: compose.py puts the laws of the registered submodels here, summed
 # slot by slot, in place of the stand-ins imported above.
