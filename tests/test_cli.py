@@ -388,6 +388,16 @@ enabled = false
 """
 
 
+def _interruptible() -> None:
+    """Run in a child before it starts: SIGINT at its default action. A shell starts a
+    background job with SIGINT ignored, a child inherits that, and Python then leaves it
+    ignored: a suite run that way would see the runs below ignore the Ctrl-C they are
+    sent (finish with 0, or never stop)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path):
     import shlex
     import signal
@@ -402,7 +412,8 @@ def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path
     out = tmp_path / "o"
     proc = subprocess.Popen([sys.executable, "-m", "robotprint", "optimize", str(design),
                              "--target", str(target), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_interruptible)
     deadline = time.time() + 300
     while time.time() < deadline and not (out / "checkpoint.json").exists():
         time.sleep(0.05)
@@ -422,7 +433,8 @@ def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path
     resumed = run(*command[1:], "--seed", "1")  # refused: another run
     assert resumed.returncode == 2 and "another run" in resumed.stderr
     resumed = subprocess.Popen([sys.executable, "-m", "robotprint", *command[1:]],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=_interruptible)
     first = resumed.stdout.readline()
     resumed.send_signal(signal.SIGINT)
     resumed.communicate(timeout=300)
@@ -442,7 +454,8 @@ def test_ctrl_c_at_the_terminal_stops_the_worker_processes_too(tmp_path, course_
                              "--target", str(course_npz), "--out", str(out), "--tol", "0",
                              "--generations", "100000", "--executor", "processes",
                              "--workers", "2"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_interruptible)
     deadline = time.time() + 300
     while time.time() < deadline and not (out / "checkpoint.json").exists():
         time.sleep(0.05)
