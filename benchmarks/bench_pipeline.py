@@ -4,14 +4,14 @@ The `assignment-wide` design (the assignment's full model, seed scheme, single-p
 field, pruning; five parameters from 0 to twice Table 3.1's values; section 2.2's GA
 settings; least-squares refinement) on a target made from Table 3.1's design:
 
-1. end to end on the threads executor: wall time, the GA's and the refinement's, Pi,
-   designs per second of the GA;
+1. end to end on the threads executor (or ``--executor NAME``: processes, dask, with 2
+   workers): wall time, the GA's and the refinement's, Pi, designs per second of the GA;
 2. where the time goes: the droplet-steps the run integrates, and the kernel's cost per
    droplet-step on one thread with the field, without it, and without drag;
 3. designs per second (32 random designs of the box a batch, no pruning) on the serial,
    threads, processes and Dask executors.
 
-Run: python benchmarks/bench_pipeline.py [--skip-run] [--skip-executors]
+Run: python benchmarks/bench_pipeline.py [--skip-run] [--skip-executors] [--executor NAME]
 """
 
 from __future__ import annotations
@@ -51,19 +51,23 @@ def main() -> None:
             return out
 
         problem_module.integrate = counting
+        name = sys.argv[sys.argv.index("--executor") + 1] if "--executor" in sys.argv else "threads"
+        workers = None if name == "threads" else 2
         start = time.perf_counter()
-        result = rp.optimize(design, target, seed=0)
+        result = rp.optimize(design, target, seed=0, executor=name, workers=workers)
         wall = time.perf_counter() - start
         problem_module.integrate = original
         ga_wall = float(result.history["wall_time"][-1])
         ga_evaluations = int(result.history["evaluations"][-1])
-        print(f"1. assignment-wide, seed 0, threads: {wall:.1f} s end to end (GA {ga_wall:.1f} s, "
+        print(f"1. assignment-wide, seed 0, {name}: {wall:.1f} s end to end (GA {ga_wall:.1f} s, "
               f"{ga_evaluations / ga_wall:.1f} designs/s; refinement {wall - ga_wall:.1f} s); "
               f"Pi {result.cost:.3e} (GA alone {result.cost_before_refinement:.3e}); "
               f"{result.evaluations} evaluations, {int(result.history['pruned'].sum())} "
               "strings dropped early")
-        print(f"   integrated {counted['droplets']} droplets, {counted['steps']:.3e} "
-              f"droplet-steps: {1e9 * wall / counted['steps']:.1f} ns of wall time each")
+        print(f"   Pi exactly {result.cost!r}; design {result.design}")
+        if counted["steps"]:  # counted in this process only: not on workers elsewhere
+            print(f"   integrated {counted['droplets']} droplets, {counted['steps']:.3e} "
+                  f"droplet-steps: {1e9 * wall / counted['steps']:.1f} ns of wall time each")
     sc = design.scenario
     full = per_step(sc, True)
     no_field = per_step(sc, False)
