@@ -7,6 +7,12 @@ about a fifth of the first compilation and would never be used. Calling one of t
 from Python is not possible (it crashes the interpreter), so none of them is public API;
 the public functions (:func:`robotprint.integrate.integrate`, the laws) keep their entry
 points.
+
+:data:`compiled_inline` is the same for the few helpers called at every step that unpack
+containers of arrays (the bed's field and the right-hand side around it): Numba inlines
+them into their callers before compiling. Each array taken out of a container costs a
+pair of atomic reference counts on every call of a compiled function; inlined, the
+compiler finds the pairs and removes them (measured: about 2 % of a `seed` run).
 """
 
 from __future__ import annotations
@@ -15,3 +21,7 @@ from numba import njit
 
 #: decorator for compiled helpers called only from compiled code
 compiled_only = njit(error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True)
+
+#: the same, inlined into its callers by Numba (see above)
+compiled_inline = njit(error_model="numpy", no_cpython_wrapper=True, no_cfunc_wrapper=True,
+                       inline="always")

@@ -41,7 +41,7 @@ from numba import njit
 from robotprint.integrate.recording import record_samples
 from robotprint.integrate.standins import bed_rates, flight_rates  # noqa: F401
 from robotprint.integrate.status import FAILED, LANDED, LEFT_DOMAIN, NOT_LANDED, RELEASED_BELOW_BED
-from robotprint.jit import compiled_only
+from robotprint.jit import compiled_inline, compiled_only
 from robotprint.physics.coulomb import bed_field, field_scratch
 
 STATE = 7
@@ -63,14 +63,25 @@ _LANDED, _NOT_LANDED, _LEFT_DOMAIN, _FAILED, _RELEASED_BELOW_BED = (
 
 
 # ---- Runge-Kutta arithmetic, written once ----------------------------------------------------
+# Each sum is written once, over a state of ``width`` components; the public helpers call it
+# with the constant STATE for droplets' states (the compiler then unrolls the components)
+# and with the array's own width otherwise (the bed's temperatures, sensitivities).
 @compiled_only
 def stage_inputs(count, todo, state, k, a, s, h, out):
     """``out[r] = state[r] + h[r] sum_{m < s} a[s, m] k[r, m]`` for r in todo[:count], s >= 1."""
+    if state.shape[1] == STATE:
+        _stage_inputs(count, todo, STATE, state, k, a, s, h, out)
+    else:
+        _stage_inputs(count, todo, state.shape[1], state, k, a, s, h, out)
+
+
+@compiled_inline
+def _stage_inputs(count, todo, width, state, k, a, s, h, out):
     a0 = a[s, 0]
     for c in range(count):
         r = todo[c]
         hr = h[r]
-        for j in range(state.shape[1]):
+        for j in range(width):
             acc = a0 * k[r, 0, j]  # the sum in order of m, from its first term
             for m in range(1, s):
                 acc += a[s, m] * k[r, m, j]
@@ -80,11 +91,19 @@ def stage_inputs(count, todo, state, k, a, s, h, out):
 @compiled_only
 def combine(count, todo, state, k, b, h, out):
     """``out[r] = state[r] + h[r] sum_m b[m] k[r, m]``: the new states."""
+    if state.shape[1] == STATE:
+        _combine(count, todo, STATE, state, k, b, h, out)
+    else:
+        _combine(count, todo, state.shape[1], state, k, b, h, out)
+
+
+@compiled_inline
+def _combine(count, todo, width, state, k, b, h, out):
     b0 = b[0]
     for c in range(count):
         r = todo[c]
         hr = h[r]
-        for j in range(state.shape[1]):
+        for j in range(width):
             acc = b0 * k[r, 0, j]
             for m in range(1, b.shape[0]):
                 acc += b[m] * k[r, m, j]
@@ -142,7 +161,7 @@ def step_control(e):
 
 
 # ---- the pixel field and the right-hand side ----------------------------------------------
-@compiled_only
+@compiled_inline
 def field_rates(count, todo, state, first, groups, m, work, k, stage):
     """d(state)/dt of droplets ``state[todo[:count]]`` into ``k[r, stage]``, the bed's field
     summed for all of them at once (``m``: :func:`_unpack`; ``work``: field scratch)."""
@@ -384,10 +403,13 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
         # 2. the stages, each for the whole block at once
         # (one call of the right-hand side for every stage: each call site is a copy of the
         # composed laws in the compiled code)
-        todo_count = first_stages(count, active, fresh, todo, evals)
+        first_rows, first_count = active, count
+        if fsal:  # the first stage only where the last step did not leave it in k[r, 0]
+            first_count = first_stages(count, active, fresh, todo, evals)
+            first_rows = todo
         for s in range(width):
             if s == 0:
-                rows, rows_count, at = todo, todo_count, state
+                rows, rows_count, at = first_rows, first_count, state
             elif s < stages:
                 stage_inputs(count, active, state, k, a, s, step, stage)
                 rows, rows_count, at = active, count, stage
@@ -398,7 +420,7 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
         if not fsal:
             combine(count, active, state, k, b, step, new)
         for c in range(count):
-            evals[active[c]] += width - 1
+            evals[active[c]] += width - 1 if fsal else width
         if locate is not None and adaptive:
             error_norms(count, active, state, new, k, step, tolerance, weights, err)
         # 3. accept or retry, check, land, record, move on

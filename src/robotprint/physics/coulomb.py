@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from robotprint.jit import compiled_only
+from robotprint.jit import compiled_inline, compiled_only
 from robotprint.physics.registry import register_field, register_slot
 
 #: Electric permittivity used by the course module, F/m.
@@ -116,7 +116,7 @@ def field_scratch(size, pixels):
             np.empty((3, pixels.shape[1])), np.empty(SCRATCH))
 
 
-@compiled_only
+@compiled_inline
 def bed_field(count, todo, state, pixels, pixels32, softening2, single, tree, work):
     """The bed's field (V/m, per unit charge scale) at the points ``state[r, :3]`` of the
     rows r in ``todo[:count]``, summed directly: three arrays whose first ``count``
@@ -155,7 +155,7 @@ def bed_field(count, todo, state, pixels, pixels32, softening2, single, tree, wo
     return ex, ey, ez
 
 
-@compiled_only
+@compiled_inline
 def bed_field_tables(count, todo, state, pixels, pixels32, softening2, single, tree, work):
     """:func:`bed_field` with the fast solver's tables (``tree``): each point is looked up
     (:func:`robotprint.physics.fastfield.tree_field`, in float64, whatever ``single``).
