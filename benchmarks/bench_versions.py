@@ -6,11 +6,15 @@ package in ``--baseline SRC``, another checkout's ``src`` folder); each loads th
 the kernels) and then simulates it on one thread whenever asked. The two are asked in
 turn, call by call, for the `seed` and `dopri5` schemes, so a change in the machine's
 speed falls on both alike; a round reports the least CPU time of ``--repeat`` calls per
-version. The medians over rounds (fresh interpreters each) and their ratios are printed.
+version. The medians over rounds (fresh interpreters each) and their ratios are printed,
+and the median (with quartiles) of the ratios of the two calls of each pair: the two are
+made one after the other (which goes first alternates), so a pair's ratio is the figure
+least moved by a machine whose speed changes from second to second.
 CPU time of one thread is used rather than wall time: on a shared machine it moves far
 less.
 
 Run: python benchmarks/bench_versions.py --baseline ../old/src [--rounds 5] [--verbose]
+     [--no-field]
 """
 
 from __future__ import annotations
@@ -26,25 +30,26 @@ SCHEMES = ("seed", "dopri5")
 CHILD = """
 import sys, time
 import robotprint as rp
+field = sys.argv[1] == "field"
 scenarios = {s: rp.load_scenario("assignment", ["numerics.scheme=" + s]) for s in SCHEMES}
 for sc in scenarios.values():
-    rp.simulate(sc, threads=1)
+    rp.simulate(sc, threads=1, field=field)
 print("ready", flush=True)
 for line in sys.stdin:
     sc = scenarios[line.strip()]
     start = time.process_time()
-    rp.simulate(sc, threads=1)
+    rp.simulate(sc, threads=1, field=field)
     print(time.process_time() - start, flush=True)
 """.replace("SCHEMES", repr(SCHEMES))
 
 
-def start(source: str | None) -> subprocess.Popen:
+def start(source: str | None, field: bool = True) -> subprocess.Popen:
     """An interpreter of one version, warmed up and waiting for scheme names."""
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     if source is not None:
         env["PYTHONPATH"] = source
-    child = subprocess.Popen([sys.executable, "-c", CHILD], env=env, text=True,
-                             stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    child = subprocess.Popen([sys.executable, "-c", CHILD, "field" if field else "no-field"],
+                             env=env, text=True, stdin=subprocess.PIPE, stdout=subprocess.PIPE)
     if child.stdout.readline().strip() != "ready":
         raise RuntimeError("a benchmark interpreter failed to start")
     return child
@@ -64,30 +69,41 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--repeat", type=int, default=9)
     parser.add_argument("--verbose", action="store_true", help="print every round")
+    parser.add_argument("--no-field", action="store_true",
+                        help="switch the pixel field off (simulate(field=False))")
     args = parser.parse_args()
     names = ("this", "baseline")
     figures: dict[str, dict[str, list[float]]] = {n: {s: [] for s in SCHEMES} for n in names}
+    pairs: dict[str, list[float]] = {s: [] for s in SCHEMES}
     for _ in range(args.rounds):
-        children = {"this": start(None), "baseline": start(args.baseline)}
+        children = {"this": start(None, not args.no_field),
+                    "baseline": start(args.baseline, not args.no_field)}
         try:
             for scheme in SCHEMES:
                 times: dict[str, list[float]] = {n: [] for n in names}
-                for _ in range(args.repeat):
-                    for name in names:
+                for repeat in range(args.repeat):
+                    # which goes first alternates, so that an order effect cancels
+                    for name in names if repeat % 2 == 0 else names[::-1]:
                         times[name].append(ask(children[name], scheme))
                 for name in names:
                     figures[name][scheme].append(min(times[name]))
+                pairs[scheme] += [a / b for a, b in zip(times["this"], times["baseline"],
+                                                        strict=True)]
         finally:
             for child in children.values():
                 child.stdin.close()
                 child.wait()
-    print(f"assignment preset, 1 thread, CPU s: median over {args.rounds} rounds of the "
+    which = "assignment preset" + (", field off" if args.no_field else "")
+    print(f"{which}, 1 thread, CPU s: median over {args.rounds} rounds of the "
           f"least of {args.repeat} calls, the versions called in turn")
     for scheme in SCHEMES:
         this = statistics.median(figures["this"][scheme])
         base = statistics.median(figures["baseline"][scheme])
         print(f"{scheme:7s} this {this:.4f}  baseline {base:.4f}  this / baseline "
               f"{this / base:.3f}")
+        quartiles = statistics.quantiles(pairs[scheme], n=4)
+        print(f"        paired calls: median this / baseline {quartiles[1]:.3f} (quartiles "
+              f"{quartiles[0]:.3f}-{quartiles[2]:.3f}, {len(pairs[scheme])} pairs)")
         if args.verbose:
             for name in names:
                 print(f"        {name:8s} rounds: "
