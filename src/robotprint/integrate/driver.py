@@ -63,25 +63,14 @@ _LANDED, _NOT_LANDED, _LEFT_DOMAIN, _FAILED, _RELEASED_BELOW_BED = (
 
 
 # ---- Runge-Kutta arithmetic, written once ----------------------------------------------------
-# Each sum is written once, over a state of ``width`` components; the public helpers call it
-# with the constant STATE for droplets' states (the compiler then unrolls the components)
-# and with the array's own width otherwise (the bed's temperatures, sensitivities).
 @compiled_only
 def stage_inputs(count, todo, state, k, a, s, h, out):
     """``out[r] = state[r] + h[r] sum_{m < s} a[s, m] k[r, m]`` for r in todo[:count], s >= 1."""
-    if state.shape[1] == STATE:
-        _stage_inputs(count, todo, STATE, state, k, a, s, h, out)
-    else:
-        _stage_inputs(count, todo, state.shape[1], state, k, a, s, h, out)
-
-
-@compiled_inline
-def _stage_inputs(count, todo, width, state, k, a, s, h, out):
     a0 = a[s, 0]
     for c in range(count):
         r = todo[c]
         hr = h[r]
-        for j in range(width):
+        for j in range(state.shape[1]):
             acc = a0 * k[r, 0, j]  # the sum in order of m, from its first term
             for m in range(1, s):
                 acc += a[s, m] * k[r, m, j]
@@ -91,19 +80,11 @@ def _stage_inputs(count, todo, width, state, k, a, s, h, out):
 @compiled_only
 def combine(count, todo, state, k, b, h, out):
     """``out[r] = state[r] + h[r] sum_m b[m] k[r, m]``: the new states."""
-    if state.shape[1] == STATE:
-        _combine(count, todo, STATE, state, k, b, h, out)
-    else:
-        _combine(count, todo, state.shape[1], state, k, b, h, out)
-
-
-@compiled_inline
-def _combine(count, todo, width, state, k, b, h, out):
     b0 = b[0]
     for c in range(count):
         r = todo[c]
         hr = h[r]
-        for j in range(width):
+        for j in range(state.shape[1]):
             acc = b0 * k[r, 0, j]
             for m in range(1, b.shape[0]):
                 acc += b[m] * k[r, m, j]
