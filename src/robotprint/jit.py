@@ -11,8 +11,9 @@ points.
 :data:`compiled_inline` is the same for the few helpers called at every step that unpack
 containers of arrays (the bed's field and the right-hand side around it): Numba inlines
 them into their callers before compiling. Each array taken out of a container costs a
-pair of atomic reference counts on every call of a compiled function; inlined, the
-compiler finds the pairs and removes them (measured: about 2 % of a `seed` run).
+pair of atomic reference counts on every call of a compiled function; inlined, Numba's
+reference-count pruning drops most of them (perf: 1.1 % of a `seed` run's samples in
+``NRT_incref``/``NRT_decref``, 4.5 % in 0.1.0; the run about 2 % faster).
 """
 
 from __future__ import annotations
