@@ -100,7 +100,7 @@ def _law_name(slot_index: int, option_index: int) -> str:
 
 def _composed_block(composition: Composition) -> str:
     lines = [_BEGIN + f": {composition.digest[:16]}, written by robotprint.integrate.compose",
-             "from robotprint.jit import compiled_only", "",
+             "import numpy as np", "", "from robotprint.jit import compiled_only", "",
              "# The laws called below, by slot and option:"]
     for i, slot in enumerate(composition.slots):
         for j, sub in enumerate(slot.options):
@@ -110,7 +110,7 @@ def _composed_block(composition: Composition) -> str:
     lines += _loop(composition, "flight",
                    "flight_rates(count, todo, state, first, groups, ex, ey, ez, codes, table, "
                    "offsets, field_factor, k, stage)",
-                   ["group = groups[first + row]",
+                   ["group = groups[first + np.int64(row)]",
                     "x, y, z = state[row, 0], state[row, 1], state[row, 2]",
                     "vx, vy, vz = state[row, 3], state[row, 4], state[row, 5]",
                     "theta = state[row, 6]",

@@ -56,6 +56,10 @@ STATE = 7
 # reference counts, and a call per droplet costs its arguments' copies. Counts, stage
 # numbers, flags and status codes are passed as typed values (ONE, ZERO, np.bool_, _LANDED,
 # ...), never as literals: Numba compiles a function again for every literal argument.
+# Rows are unsigned (``row_list``, np.uint64): Numba indexes with a signed integer through
+# a test for a negative index, which on every access of these loops made up about a tenth
+# of a `seed` step; a droplet's index is ``lo + np.int64(r)`` (uint64 plus int64 would be
+# a float in Numba).
 ZERO = np.int64(0)
 ONE = np.int64(1)
 _LANDED, _NOT_LANDED, _LEFT_DOMAIN, _FAILED, _RELEASED_BELOW_BED = (
@@ -80,11 +84,25 @@ def stage_inputs(count, todo, state, k, a, s, h, out):
 @compiled_only
 def combine(count, todo, state, k, b, h, out):
     """``out[r] = state[r] + h[r] sum_m b[m] k[r, m]``: the new states."""
+    # A droplet's state is summed with its width known while compiling: the loop over the
+    # 7 components is unrolled. With the width read at run time, each row went through a
+    # vector-or-scalar choice of the vectoriser (most of this function's time in a `seed`
+    # step; the run 4 % faster without it, the field off). A deposit's state (width 1)
+    # takes the other branch.
+    if state.shape[1] == STATE:
+        _combine_rows(count, todo, state, k, b, h, out, STATE)
+    else:
+        _combine_rows(count, todo, state, k, b, h, out, state.shape[1])
+
+
+@compiled_inline
+def _combine_rows(count, todo, state, k, b, h, out, width):
+    """:func:`combine` for states of ``width`` components."""
     b0 = b[0]
     for c in range(count):
         r = todo[c]
         hr = h[r]
-        for j in range(state.shape[1]):
+        for j in range(width):
             acc = b0 * k[r, 0, j]
             for m in range(1, b.shape[0]):
                 acc += b[m] * k[r, m, j]
@@ -240,8 +258,14 @@ def block_rows(size, dt):
     """
     clocks = (np.zeros(size), np.full(size, dt), np.zeros(size), np.zeros(size, np.bool_),
               np.zeros(size, np.int64), np.zeros(size, np.int64), np.zeros(size, np.int64))
-    return (clocks, np.zeros(size, np.bool_), np.zeros(size, np.bool_),
-            np.arange(size), np.empty(size, np.int64), np.empty(size, np.int64))
+    return (clocks, np.zeros(size, np.bool_), np.zeros(size, np.bool_), row_list(size),
+            np.empty(size, np.uint64), np.empty(size, np.uint64))
+
+
+@compiled_only
+def row_list(size):
+    """The rows 0 .. size - 1, as the unsigned integers every list of rows holds."""
+    return np.arange(size).astype(np.uint64)
 
 
 @compiled_only
@@ -269,7 +293,7 @@ def start_checks(lo, live, alive, clamp, state, clocks, time_limit, max_steps, d
         r = active[c]
         if not alive[r]:
             continue
-        i = lo + r
+        i = lo + np.int64(r)
         code = -1
         if clamp:
             if n[r] > limit_steps[r]:
@@ -301,10 +325,12 @@ def start_checks(lo, live, alive, clamp, state, clocks, time_limit, max_steps, d
 @compiled_only
 def finite_row(values, r):
     """Whether every component of the droplet's state ``values[r]`` is finite."""
-    spread = 0.0  # zero if every component is finite, NaN if any is not
-    for j in range(STATE):
-        spread += values[r, j] - values[r, j]
-    return spread == 0.0
+    # zero if every component is finite, NaN if any is not; summed as a tree, so the
+    # seven terms do not wait on each other
+    d = (values[r, 0] - values[r, 0]) + (values[r, 1] - values[r, 1])
+    e = (values[r, 2] - values[r, 2]) + (values[r, 3] - values[r, 3])
+    f = (values[r, 4] - values[r, 4]) + (values[r, 5] - values[r, 5])
+    return (d + e) + (f + (values[r, 6] - values[r, 6])) == 0.0
 
 
 @compiled_only
@@ -357,8 +383,9 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
     clocks, alive, fresh, active, todo, stopped = block_rows(size, dt)
     tau, h, step, last, n, evals, limit_steps = clocks
     work = field_scratch(size, m[4])
-    for r in range(size):
-        i = lo + r
+    for c in range(size):
+        r = active[c]
+        i = lo + np.int64(r)
         for j in range(STATE):
             state[r, j] = initial[i, j]
         sample_count[i] = 0
@@ -407,7 +434,7 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
         # 3. accept or retry, check, land, record, move on
         for c in range(count):
             r = active[c]
-            i = lo + r
+            i = lo + np.int64(r)
             if locate is not None and adaptive:
                 accepted, factor, _ = step_control(err[r])
                 h[r] = step[r] * factor
@@ -495,7 +522,7 @@ def bed_temperatures(theta, elapsed, steps, position, group, model, tab, out, ra
     codes, table, offsets = model.codes, model.bed, model.bed_offsets
     a, b = tab.a, tab.b
     count = theta.shape[0]
-    todo = np.arange(count)
+    todo = row_list(count)
     h = elapsed / max(steps, 1)
     k = np.empty((count, b.shape[0], 1))
     now = np.empty((count, 1))
@@ -523,7 +550,7 @@ def rates_many(states, group, model, out):
     """d(state)/dt (n, 7) of droplets in flight at states (n, 7), each its own field sum."""
     count = states.shape[0]
     k = np.empty((count, 1, STATE))
-    todo = np.empty(1, dtype=np.int64)
+    todo = np.empty(1, dtype=np.uint64)
     m = _unpack(model, np.bool_(False))
     work = field_scratch(1, model.pixels)
     for i in range(count):

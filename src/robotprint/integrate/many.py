@@ -196,7 +196,7 @@ def run_many(scenario: Any, initial: np.ndarray, release_time: np.ndarray, end_t
     calm = np.zeros(count, dtype=np.int64)
     partner = np.empty(count, dtype=np.int64)
     work = compiled.scratch(count, model.arrays.pixels)
-    todo = np.arange(count)
+    todo = np.arange(count, dtype=np.uint64)  # lists of rows are unsigned (see driver)
     flying = 0
 
     # deposits, in the order they came to rest

@@ -93,7 +93,7 @@ def _field(count, todo, state, first, groups, m, sens, tangent, work):
     h = STEP
     for c in range(count):
         r = todo[c]
-        g = groups[first + r]
+        g = groups[first + np.int64(r)]
         x, y, z = state[r, 0], state[r, 1], state[r, 2]
         sx = 0.0
         sy = 0.0
@@ -234,7 +234,7 @@ def _rates(count, todo, state, dstate, first, groups, m, sens, tangent, work, k,
     total = np.empty((STATE, STATE))
     for c in range(count):
         r = todo[c]
-        g = groups[first + r]
+        g = groups[first + np.int64(r)]
         for i in range(STATE):
             for j in range(STATE):
                 v = jac[r, i, j]
@@ -459,8 +459,9 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
     dsigma = np.zeros(directions)
     work = _scratch(size, directions, m[1].shape[0], sens.columns.shape[0], m[1].shape[1])
     tangent = d1 > 0  # a flag computed at run time (see _locate_landing)
-    for r in range(size):
-        i = lo + r
+    for c in range(size):
+        r = active[c]
+        i = lo + np.int64(r)
         for j in range(STATE):
             state[r, j] = initial[i, j]
             for d in range(directions):
@@ -482,7 +483,7 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
                                     max_steps, dt, out, active, stopped)
         live = count
         for c in range(stops):
-            _finish_tangents(lo + stopped[c], dstate, stopped[c], dtau, dout)
+            _finish_tangents(lo + np.int64(stopped[c]), dstate, stopped[c], dtau, dout)
         for c in range(count):
             r = active[c]
             for d in range(d1):
@@ -490,12 +491,15 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
         if count == 0:
             break
         # 2. the stages, each for the whole block at once, with their derivatives
-        todo_count = first_stages(count, active, fresh, todo, evals)
+        first_rows, first_count = active, count
+        if fsal:  # the first stage only where the last step did not leave it in k[r, 0]
+            first_count = first_stages(count, active, fresh, todo, evals)
+            first_rows = todo
         # one call of _rates for every stage, as in the forward driver (s a variable, not
         # a constant: one signature)
         for s in range(width):
             if s == 0:
-                rows, rows_count, at, dat = todo, todo_count, state, dstate
+                rows, rows_count, at, dat = first_rows, first_count, state, dstate
             elif s < stages:
                 stage_inputs(count, active, state, k, a, s, step, stage)
                 _stage_tangents(count, active, k, dstate, dk, a, s, step, dstep, dstage)
@@ -509,7 +513,7 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
             combine(count, active, state, k, b, step, new)
             _combine_tangents(count, active, k, dstate, dk, b, step, dstep, dnew)
         for c in range(count):
-            evals[active[c]] += width - 1
+            evals[active[c]] += width - 1 if fsal else width
         if adaptive:
             error_norms(count, active, state, new, k, step, tolerance, weights, err)
             _error_tangents(count, active, state, new, k, dstate, dnew, dk, step, dstep,
@@ -517,7 +521,7 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
         # 3. accept or retry, check, land, move on
         for c in range(count):
             r = active[c]
-            i = lo + r
+            i = lo + np.int64(r)
             if adaptive:
                 accepted, factor, slope = step_control(err[r])
                 for d in range(d1):

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from robotprint.integrate.driver import STATE, combine, stage_inputs
+from robotprint.integrate.driver import STATE, combine, row_list, stage_inputs
 from robotprint.integrate.recording import record_samples
 from robotprint.integrate.standins import bed_rates, flight_rates  # noqa: F401
 from robotprint.physics.contact import contact_force
@@ -42,7 +42,7 @@ from robotprint.physics.thermal import conduction
 @njit(cache=True, error_model="numpy")
 def scratch(size, pixels):
     """Work arrays of :func:`stage` for up to ``size`` droplets in flight."""
-    return field_scratch(size, pixels), np.arange(size)
+    return field_scratch(size, pixels), row_list(size)
 
 
 @njit(cache=True, error_model="numpy")
@@ -423,7 +423,7 @@ def deposit_rates(n, theta, position, groups, model, on_bed, pairs, pair_count, 
     """dtheta/dt (K/s) of the deposits ``theta[:n]`` (n, 1) into ``k[:, s, 0]``: the composed
     on-bed laws (``model`` without conduction), conduction into the bed for those that touch
     it (``on_bed``) and between the touching pairs ``pairs[:pair_count]``."""
-    todo = np.arange(n)
+    todo = row_list(n)
     bed_rates(n, todo, theta, position, groups, model.codes, model.bed, model.bed_offsets, k, s)
     for i in range(n):
         if on_bed[i]:
@@ -443,7 +443,7 @@ def deposit_step(n, theta, position, groups, model, on_bed, pairs, pair_count, g
                  theta_bed, a, b, h, k, tmp):
     """Advance the deposits' temperatures ``theta[:n]`` (n, 1) by one step of the tableau,
     each by its own length ``h[i]`` (s)."""
-    todo = np.arange(n)
+    todo = row_list(n)
     deposit_rates(n, theta, position, groups, model, on_bed, pairs, pair_count, g_bed, g_pair,
                   theta_bed, k, 0)
     for s in range(1, b.shape[0]):

@@ -135,15 +135,12 @@ def bed_field(count, todo, state, pixels, pixels32, softening2, single, tree, wo
         ex[0], ey[0], ez[0] = field_at(state[r, 0], state[r, 1], state[r, 2], pixels,
                                        softening2, one)
         return ex, ey, ez
-    for c in range(count):
-        x[c] = state[todo[c], 0]
-        y[c] = state[todo[c], 1]
-        z[c] = state[todo[c], 2]
     if single:
         for c in range(count):
-            x32[c] = np.float32(x[c])
-            y32[c] = np.float32(y[c])
-            z32[c] = np.float32(z[c])
+            r = todo[c]
+            x32[c] = np.float32(state[r, 0])
+            y32[c] = np.float32(state[r, 1])
+            z32[c] = np.float32(state[r, 2])
         field_at_many(x32, y32, z32, count, pixels32, np.float32(softening2), e32[0], e32[1],
                       e32[2])
         for c in range(count):
@@ -151,6 +148,11 @@ def bed_field(count, todo, state, pixels, pixels32, softening2, single, tree, wo
             ey[c] = np.float64(e32[1, c])
             ez[c] = np.float64(e32[2, c])
     else:
+        for c in range(count):
+            r = todo[c]
+            x[c] = state[r, 0]
+            y[c] = state[r, 1]
+            z[c] = state[r, 2]
         field_at_many(x, y, z, count, pixels, softening2, ex, ey, ez)
     return ex, ey, ez
 
