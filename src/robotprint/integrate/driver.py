@@ -348,10 +348,13 @@ def finish(i, state, row, flight_time, steps, evaluations, code, out, alive):
 
 
 @compiled_only
-def first_stages(count, active, fresh, todo, evals):
-    """The rows of ``active[:count]`` whose first stage is still to be evaluated (not
-    carried over from the last step, ``fresh``), into ``todo``; counts the evaluations and
-    returns how many."""
+def first_stages(count, active, fresh, fsal, todo, evals):
+    """The rows of ``active[:count]`` whose first stage is still to be evaluated, and how
+    many: all of them (``active`` itself) for a scheme without FSAL; for an FSAL scheme
+    those whose first stage was not carried over from the last step (not ``fresh``),
+    listed in ``todo``, their evaluations counted here."""
+    if not fsal:
+        return active, count
     todo_count = ZERO
     for c in range(count):
         r = active[c]
@@ -359,7 +362,7 @@ def first_stages(count, active, fresh, todo, evals):
             todo[todo_count] = r
             todo_count += 1
             evals[r] += 1
-    return todo_count
+    return todo, todo_count
 
 
 @compiled_only
@@ -411,10 +414,7 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
         # 2. the stages, each for the whole block at once
         # (one call of the right-hand side for every stage: each call site is a copy of the
         # composed laws in the compiled code)
-        first_rows, first_count = active, count
-        if fsal:  # the first stage only where the last step did not leave it in k[r, 0]
-            first_count = first_stages(count, active, fresh, todo, evals)
-            first_rows = todo
+        first_rows, first_count = first_stages(count, active, fresh, fsal, todo, evals)
         for s in range(width):
             if s == 0:
                 rows, rows_count, at = first_rows, first_count, state

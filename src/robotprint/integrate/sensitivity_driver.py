@@ -491,10 +491,7 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
         if count == 0:
             break
         # 2. the stages, each for the whole block at once, with their derivatives
-        first_rows, first_count = active, count
-        if fsal:  # the first stage only where the last step did not leave it in k[r, 0]
-            first_count = first_stages(count, active, fresh, todo, evals)
-            first_rows = todo
+        first_rows, first_count = first_stages(count, active, fresh, fsal, todo, evals)
         # one call of _rates for every stage, as in the forward driver (s a variable, not
         # a constant: one signature)
         for s in range(width):
