@@ -103,10 +103,10 @@ def _composed_block(composition: Composition) -> str:
              "import numpy as np", "", "from robotprint.jit import compiled_only", "",
              "# The laws called below, by slot and option:"]
     for i, slot in enumerate(composition.slots):
-        for j, sub in enumerate(slot.options):
-            if sub.law is not None:
-                lines.append(f"#   {_law_name(i, j)}: physics.{slot.name} = '{sub.name}' "
-                             f"({qualified_name(sub.law)})")
+        for j, sub, codes in _acting(slot, None):
+            names = " | ".join(f"'{slot.options[code - 1].name}'" for code in codes)
+            lines.append(f"#   {_law_name(i, j)}: physics.{slot.name} = {names} "
+                         f"({qualified_name(sub.law)})")
     lines += _loop(composition, "flight",
                    "flight_rates(count, todo, state, first, groups, ex, ey, ez, codes, table, "
                    "offsets, field_factor, k, stage)",
@@ -173,24 +173,44 @@ def _loop(composition: Composition, phase: str, signature: str, body: list[str])
         if slot.kind == "field":
             continue
         lines.append(f"    o_{i} = offsets[{i}]")
-        for sub in _acting(slot, phase):
-            name = _parameters_name(i, slot.options.index(sub))
+        for j, sub, codes in _acting(slot, phase):
+            name = _parameters_name(i, j)
             zeros = ", ".join(["0.0"] * sub.size)
             lines.append(f"    {name} = ({zeros},)" if sub.size == 1
                          else f"    {name} = ({zeros})")
             values = ", ".join(f"table[group, o_{i} + {m}]" for m in range(sub.size))
-            reload += [f"    if code_{i} == {slot.options.index(sub) + 1}:",
+            reload += [f"    if {_chosen(i, codes)}:",
                        f"        {name} = ({values},)" if sub.size == 1
                        else f"        {name} = ({values})"]
     lines += ["    current = -1", "    for c in range(count):", "        row = todo[c]"]
     return lines + [f"        {line}" for line in body[:1] + reload + body[1:]]
 
 
-def _acting(slot: SlotLaws, phase: str) -> list[Submodel]:
-    """The options of a slot with a law that acts in ``phase`` (all of a force slot's)."""
-    if slot.kind != "heat":
-        return [sub for sub in slot.options if sub.law is not None]
-    return [sub for sub in slot.options if sub.law is not None and phase in sub.phases]
+def _acting(slot: SlotLaws, phase: str | None) -> list[tuple[int, Submodel, list[int]]]:
+    """The laws of a slot's options that act in ``phase`` (all of a force slot's; every
+    phase for None), each once: (index of its first option, that option, the codes of
+    every option it serves).
+
+    Options that share a law and its number of parameters (``chow`` and
+    ``chow-seed-typo``, which differ only in a parameter) share one call, so the law is
+    compiled into the right-hand side once.
+    """
+    laws: dict[tuple[int, int], tuple[int, Submodel, list[int]]] = {}
+    for j, sub in enumerate(slot.options):
+        if sub.law is None or (slot.kind == "heat" and phase is not None
+                               and phase not in sub.phases):
+            continue
+        key = (id(sub.law), sub.size)
+        if key in laws:
+            laws[key][2].append(j + 1)
+        else:
+            laws[key] = (j, sub, [j + 1])
+    return list(laws.values())
+
+
+def _chosen(i: int, codes: list[int]) -> str:
+    """The test that slot ``i``'s option code is one of ``codes``."""
+    return " or ".join(f"code_{i} == {code}" for code in codes)
 
 
 def _parameters_name(slot_index: int, option_index: int) -> str:
@@ -205,9 +225,9 @@ def _dispatch(i: int, slot: SlotLaws, phase: str | None, target: str, args: str)
     """
     lines = [f"        if code_{i} != 0:  # {slot.name}"]
     keyword = "if"
-    for sub in _acting(slot, phase or "flight"):
-        j = slot.options.index(sub)
-        lines += [f"            {keyword} code_{i} == {j + 1}:  # {sub.name}",
+    for j, _, codes in _acting(slot, phase or "flight"):
+        names = ", ".join(slot.options[code - 1].name for code in codes)
+        lines += [f"            {keyword} {_chosen(i, codes)}:  # {names}",
                   f"                {target} = {_law_name(i, j)}({args}, "
                   f"{_parameters_name(i, j)})"]
         keyword = "elif"
@@ -253,9 +273,8 @@ def _load(composition: Composition, template: str, field: str) -> ModuleType:
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     for i, slot in enumerate(composition.slots):
-        for j, sub in enumerate(slot.options):
-            if sub.law is not None:
-                module.__dict__[_law_name(i, j)] = _inlined(sub.law)
+        for j, sub, _ in _acting(slot, None):
+            module.__dict__[_law_name(i, j)] = _inlined(sub.law)
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module

@@ -161,10 +161,11 @@ def step_control(e):
 
 # ---- the pixel field and the right-hand side ----------------------------------------------
 @compiled_inline
-def field_rates(count, todo, state, first, groups, m, work, k, stage):
+def field_rates(count, todo, state, first, groups, m, single, work, k, stage):
     """d(state)/dt of droplets ``state[todo[:count]]`` into ``k[r, stage]``, the bed's field
-    summed for all of them at once (``m``: :func:`_unpack`; ``work``: field scratch)."""
-    codes, table, offsets, factor, pixels, pixels32, softening2, single, tree = m
+    summed for all of them at once (``m``: :func:`_unpack`; ``single``: the precision of
+    the sum, see :func:`robotprint.physics.coulomb.bed_field`; ``work``: field scratch)."""
+    codes, table, offsets, factor, pixels, pixels32, softening2, tree = m
     ex, ey, ez = bed_field(count, todo, state, pixels, pixels32, softening2, single, tree,
                            work)
     flight_rates(count, todo, state, first, groups, ex, ey, ez, codes, table, offsets, factor,
@@ -172,19 +173,19 @@ def field_rates(count, todo, state, first, groups, m, work, k, stage):
 
 
 @compiled_only
-def _unpack(model, single):
+def _unpack(model):
     return (model.codes, model.flight, model.flight_offsets, model.field_factor, model.pixels,
-            model.pixels_single, model.softening2, single, model.field_tree)
+            model.pixels_single, model.softening2, model.field_tree)
 
 
 # ---- landing ------------------------------------------------------------------------------------
 @compiled_only
-def _one_step(todo, state, h, a, b, k, first, groups, m, work, tmp, out):
+def _one_step(todo, state, h, a, b, k, first, groups, m, single, work, tmp, out):
     """One whole step of the droplet ``todo[0]``; k[r, 0] must hold f(state[r])."""
     stages = b.shape[0]
     for s in range(1, stages):
         stage_inputs(ONE, todo, state, k, a, s, h, tmp)
-        field_rates(ONE, todo, tmp, first, groups, m, work, k, s)
+        field_rates(ONE, todo, tmp, first, groups, m, single, work, k, s)
     combine(ONE, todo, state, k, b, h, out)
     return stages - 1
 
@@ -199,13 +200,14 @@ def _locate_landing(row, state, h, a, b, k, first, groups, m, work, tmp, out):
     """
     todo = np.full(1, row)
     size = np.zeros(state.shape[0])
-    double = (m[0], m[1], m[2], m[3], m[4], m[5], m[6], np.bool_(False), m[8])
     sigma, lo, hi = landing_bracket(state[row, 1], out[row, 1], h[row])
     evals = 0
     used = sigma
     for _ in range(60):
         size[row] = sigma
-        evals += _one_step(todo, state, size, a, b, k, first, groups, double, work, tmp, out)
+        # single=None: the field of one point in double precision, the only one of the
+        # bed field's ways compiled here
+        evals += _one_step(todo, state, size, a, b, k, first, groups, m, None, work, tmp, out)
         used = sigma
         sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row])
         if done:
@@ -372,7 +374,7 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
     # fixed steps, so `locate is not None and adaptive` leaves out the step control too
     initial, time_limit, groups = drops
     a, b, weights, adaptive, fsal, _ = tab
-    dt, tolerance, max_steps, interval, radius2, _, cancel = settings
+    dt, tolerance, max_steps, interval, radius2, single, cancel = settings
     samples, sample_count = out.samples, out.sample_count
     size = hi - lo
     stages = b.shape[0]
@@ -424,7 +426,7 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
             else:  # first same as last: the next step's first stage, at the new state
                 combine(count, active, state, k, b, step, new)
                 rows, rows_count, at = active, count, new
-            field_rates(rows_count, rows, at, lo, groups, m, work, k, s)
+            field_rates(rows_count, rows, at, lo, groups, m, single, work, k, s)
         if not fsal:
             combine(count, active, state, k, b, step, new)
         for c in range(count):
@@ -492,7 +494,7 @@ def run_blocks(first, last, block, drops, model, tab, settings, out):
     out : Outcome, written
     """
     count = drops.initial.shape[0]
-    m = _unpack(model, settings.field_single)
+    m = _unpack(model)
     for blk in range(first, last):
         if settings.cancel[0] != 0:
             return
@@ -551,10 +553,10 @@ def rates_many(states, group, model, out):
     count = states.shape[0]
     k = np.empty((count, 1, STATE))
     todo = np.empty(1, dtype=np.uint64)
-    m = _unpack(model, np.bool_(False))
+    m = _unpack(model)
     work = field_scratch(1, model.pixels)
     for i in range(count):
         todo[0] = i
-        field_rates(ONE, todo, states, ZERO, group, m, work, k, ZERO)
+        field_rates(ONE, todo, states, ZERO, group, m, np.bool_(False), work, k, ZERO)
         for j in range(STATE):
             out[i, j] = k[i, 0, j]

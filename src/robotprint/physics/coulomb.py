@@ -124,13 +124,15 @@ def bed_field(count, todo, state, pixels, pixels32, softening2, single, tree, wo
 
     In float32 when ``single`` (``numerics.field_precision``), else in float64; one point
     alone is summed across the pixels (:func:`field_at`), many across the points at once.
+    ``single`` None (a compiled caller's own argument) is one point, ``todo[0]``, in
+    float64: Numba then compiles only that way of the three.
     ``tree`` is not used (see :func:`bed_field_tables`, the same call with the fast
     solver's tables); ``work`` comes from :func:`field_scratch`.
     """
     x, y, z, ex, ey, ez, x32, y32, z32, e32, one, scratch = work
     if pixels.shape[1] == 0 or count == 0:
         return ex, ey, ez
-    if count == 1 and not single:
+    if single is None or (count == 1 and not single):
         r = todo[0]
         ex[0], ey[0], ez[0] = field_at(state[r, 0], state[r, 1], state[r, 2], pixels,
                                        softening2, one)
