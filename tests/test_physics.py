@@ -69,14 +69,18 @@ def test_the_printed_misprints_are_what_they_say():
     assert drag_coefficient_of(drag.chow, 1e4, 1.0) == 0.5
 
 
-def test_drag_pushes_the_droplet_along_the_slip_through_the_model(assignment):
+# chow and chow-seed-typo share one law, and so one call in the composed right-hand side:
+# each must still get its own parameters (the misprint flag) through it
+@pytest.mark.parametrize("option, exponent", [("chow", 0.646), ("chow-seed-typo", 0.0646)])
+def test_drag_pushes_the_droplet_along_the_slip_through_the_model(assignment, option,
+                                                                   exponent):
     """The packed model: a = 1/2 rho C_D |u| u pi R^2 / m with u = v_air - v."""
-    sc = only(assignment, drag="chow")  # air (0.5, 0, 0.5) m/s, rho 1.225, mu 1.8e-5
+    sc = only(assignment, drag=option)  # air (0.5, 0, 0.5) m/s, rho 1.225, mu 1.8e-5
     v = np.array([1.0, -2.0, 0.25])
     u = np.array([0.5, 0.0, 0.5]) - v
     speed = float(np.linalg.norm(u))  # 2.3048861143232218 m/s
     reynolds = 2 * 1e-3 * 1.225 * speed / 1.8e-5  # 313.7206100 in Chow's second band
-    cd = 24 / reynolds**0.646
+    cd = 24 / reynolds**exponent
     expected = 0.5 * 1.225 * cd * speed * u * math.pi * 1e-6 / MASS
     got = derivatives(pack(sc), np.array([0.1, 0.4, 0.0, *v, 350.0]))[0]
     np.testing.assert_allclose(got[3:6], expected, rtol=1e-12)
