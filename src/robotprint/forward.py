@@ -145,9 +145,10 @@ def simulate(
     else:
         out = integrate_droplets(scenario, initial, scenario.end_time() - times, field,
                                  record_interval, threads, model)
-    landed = np.flatnonzero(out.status == LANDED)
-    hot = ~bed_coolable(model, out.final[landed, 6], out.final[landed, :3])
-    out.status[landed[hot]] = FAILED  # landed too hot for its cooling on the bed to be followed
+    if many is not None:  # (the single-droplet driver fails these itself)
+        landed = np.flatnonzero(out.status == LANDED)
+        hot = ~bed_coolable(model, out.final[landed, 6], out.final[landed, :3])
+        out.status[landed[hot]] = FAILED  # too hot for its cooling on the bed to be followed
     wall = time.perf_counter() - start
     recorded = record_interval > 0
     result = Result(

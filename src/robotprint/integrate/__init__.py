@@ -16,6 +16,7 @@ import numpy as np
 
 from robotprint.integrate.compose import kernels
 from robotprint.integrate.containers import Droplets, Outcome, Settings
+from robotprint.integrate.driver import BED_STEP
 from robotprint.integrate.schemes import SCHEMES, Scheme, Tableau, get_scheme, register_scheme
 from robotprint.parallel import run_in_threads
 from robotprint.physics.coulomb import field_kind
@@ -28,9 +29,6 @@ __all__ = ["BLOCK", "SCHEMES", "Droplets", "Outcome", "Scheme", "Settings", "Tab
 #: Droplets stepped together (their stages share one vectorised pixel sum).
 BLOCK = 128
 
-#: Longest step of the on-bed cooling, s (it relaxes over 0.1-1 s; RK4 is exact to
-#: about 1e-9 K at this step).
-BED_STEP = 2e-3
 
 
 def settings_for(numerics, record_interval: float = 0.0) -> Settings:
@@ -106,7 +104,7 @@ def bed_temperatures(model: Model, theta: np.ndarray, elapsed: np.ndarray,
     steps = max(1, int(np.ceil(float(np.max(elapsed)) / BED_STEP)))
     kernels(model.composition).bed_temperatures(
         theta, elapsed, steps, _array(position, float), _groups(group, theta.size),
-        model.arrays, get_scheme("rk4").tableau, out, np.empty_like(theta))
+        model.arrays, get_scheme("rk4").tableau, out)
     return out
 
 
@@ -118,20 +116,15 @@ def bed_coolable(model: Model, theta: np.ndarray, position: np.ndarray,
     d(dtheta/dt)/dtheta stays below 2.5 (its limit is about 2.79); the slope is largest at
     the landing temperature, where it is estimated by a difference. A droplet landing so
     hot that radiation makes the slope larger (thousands of K) cannot be followed: the
-    forward model reports it as failed rather than let its temperature become NaN.
+    driver fails it rather than let its temperature become NaN (this function is the
+    same rule, for droplets landed otherwise).
     """
     theta = _array(theta, float)
-    n = theta.size
-    delta = 1e-6 * np.maximum(np.abs(theta), 1.0)
-    both = np.concatenate([theta, theta + delta])  # zero steps: only the rates
-    rates = np.empty_like(both)
-    kernels(model.composition).bed_temperatures(
-        both, np.zeros_like(both), 0, _array(np.concatenate([position, position]), float),
-        np.tile(_groups(group, n), 2), model.arrays, get_scheme("rk4").tableau,
-        np.empty_like(both), rates)
-    rate, shifted = rates[:n], rates[n:]
-    slope = (shifted - rate) / delta
-    return np.isfinite(slope) & np.isfinite(rate) & (np.abs(slope) * BED_STEP < 2.5)
+    out = np.empty(theta.size, dtype=bool)
+    if theta.size:
+        kernels(model.composition).bed_coolable(theta, _array(position, float),
+                                                _groups(group, theta.size), model.arrays, out)
+    return out
 
 
 def derivatives(model: Model, states: np.ndarray, group: np.ndarray | None = None) -> np.ndarray:

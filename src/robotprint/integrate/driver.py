@@ -46,6 +46,10 @@ from robotprint.physics.coulomb import bed_field, field_scratch
 
 STATE = 7
 
+#: Longest step of the on-bed cooling, s (it relaxes over 0.1-1 s; RK4 is exact to
+#: about 1e-9 K at this step).
+BED_STEP = 2e-3
+
 # >>> composed model: compose.py puts the laws of the registered submodels here, summed
 # slot by slot, in place of the stand-ins imported above.
 # <<< composed model
@@ -484,6 +488,9 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
 def run_blocks(first, last, block, drops, model, tab, settings, out):
     """Integrate the droplets of blocks ``first .. last - 1`` (``block`` droplets each).
 
+    A droplet that lands too hot for its cooling on the bed to be followed
+    (:func:`fail_too_hot`) is failed.
+
     Parameters
     ----------
     first, last, block : int
@@ -498,12 +505,84 @@ def run_blocks(first, last, block, drops, model, tab, settings, out):
     for blk in range(first, last):
         if settings.cancel[0] != 0:
             return
-        _run_block(blk * block, min(count, (blk + 1) * block), drops, m, tab, tab.locate,
-                   settings, out)
+        lo, hi = blk * block, min(count, (blk + 1) * block)
+        _run_block(lo, hi, drops, m, tab, tab.locate, settings, out)
+        fail_too_hot(lo, hi, out.final, out.status, drops.group, model)
+
+
+# ---- on the bed ----------------------------------------------------------------------------------
+@compiled_only
+def fail_too_hot(lo, hi, final, status, groups, model):
+    """Fail the droplets ``lo .. hi - 1`` that landed too hot to be followed on the bed.
+
+    RK4 at steps of :data:`BED_STEP` follows a landed droplet's cooling while the step
+    times the rate's slope d(dtheta/dt)/dtheta stays below 2.5 (its limit is about 2.79).
+    The slope is largest at the landing temperature, where it is estimated by a forward
+    difference of 1e-6 max(|theta|, 1) K. A droplet landing so hot that radiation makes
+    the slope larger (thousands of K), or whose rate is not finite, is failed.
+
+    Parameters
+    ----------
+    lo, hi : int
+    final : (N, 7) landing states: x, y, z (m), ..., theta (K)
+    status : (N,) int8, status codes; those ``LANDED`` are judged, written
+    groups : (N,) int64
+    model : ModelArrays
+    """
+    count = 0
+    for i in range(lo, hi):
+        count += status[i] == _LANDED
+    if count == 0:
+        return
+    rows = 2 * count  # each landed droplet at theta, then at theta + delta
+    theta = np.empty((rows, 1))
+    where = np.empty((rows, 3))
+    group = np.empty(rows, dtype=np.int64)
+    delta = np.empty(count)
+    c = 0
+    for i in range(lo, hi):
+        if status[i] == _LANDED:
+            delta[c] = 1e-6 * max(abs(final[i, 6]), 1.0)
+            theta[c, 0] = final[i, 6]
+            theta[count + c, 0] = final[i, 6] + delta[c]
+            for j in range(3):
+                where[c, j] = final[i, j]
+                where[count + c, j] = final[i, j]
+            group[c] = groups[i]
+            group[count + c] = groups[i]
+            c += 1
+    k = np.empty((rows, 1, 1))
+    bed_rates(rows, row_list(rows), theta, where, group, model.codes, model.bed,
+              model.bed_offsets, k, ZERO)
+    c = 0
+    for i in range(lo, hi):
+        if status[i] == _LANDED:
+            rate = k[c, 0, 0]
+            slope = (k[count + c, 0, 0] - rate) / delta[c]
+            if not (np.isfinite(slope) and np.isfinite(rate) and abs(slope) * BED_STEP < 2.5):
+                status[i] = _FAILED
+            c += 1
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def bed_temperatures(theta, elapsed, steps, position, group, model, tab, out, rate):
+def bed_coolable(theta, position, group, model, out):
+    """Whether :func:`fail_too_hot` keeps droplets landed with ``theta`` (n,) K at
+    ``position`` (n, 3) m, into ``out`` (n,) bool."""
+    count = theta.shape[0]
+    final = np.zeros((count, STATE))
+    status = np.empty(count, dtype=np.int8)
+    for i in range(count):
+        for j in range(3):
+            final[i, j] = position[i, j]
+        final[i, 6] = theta[i]
+        status[i] = _LANDED
+    fail_too_hot(ZERO, count, final, status, group, model)
+    for i in range(count):
+        out[i] = status[i] == _LANDED
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def bed_temperatures(theta, elapsed, steps, position, group, model, tab, out):
     """Temperature of landed droplets after ``elapsed`` (n,) s on the bed, K.
 
     Every droplet takes ``steps`` equal steps of the tableau on ``bed_rates``, all of them
@@ -519,7 +598,6 @@ def bed_temperatures(theta, elapsed, steps, position, group, model, tab, out, ra
     model : ModelArrays
     tab : Tableau (a fixed-step scheme)
     out : (n,) K, written
-    rate : (n,) K/s, written: dtheta/dt at ``theta``
     """
     codes, table, offsets = model.codes, model.bed, model.bed_offsets
     a, b = tab.a, tab.b
@@ -531,12 +609,8 @@ def bed_temperatures(theta, elapsed, steps, position, group, model, tab, out, ra
     tmp = np.empty((count, 1))
     for r in range(count):  # loops, not slices: a slice copy compiles a shape check
         now[r, 0] = theta[r]
-    bed_rates(count, todo, now, position, group, codes, table, offsets, k, ZERO)
-    for r in range(count):
-        rate[r] = k[r, 0, 0]
-    for n in range(steps):
-        if n > 0:
-            bed_rates(count, todo, now, position, group, codes, table, offsets, k, ZERO)
+    for _ in range(steps):
+        bed_rates(count, todo, now, position, group, codes, table, offsets, k, ZERO)
         for s in range(1, b.shape[0]):
             stage_inputs(count, todo, now, k, a, s, h, tmp)
             bed_rates(count, todo, tmp, position, group, codes, table, offsets, k, s)
