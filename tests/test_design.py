@@ -129,6 +129,82 @@ def test_cma_and_de_run_on_the_same_problem(course_target):
         assert found.evaluations == problem.evaluations
 
 
+_BLAS_SCRIPT = """
+import numpy as np
+from robotprint.design.problem import FreefallProblem
+from robotprint.design.refine import refine
+from robotprint.design.space import load_design
+part2 = load_design("part2")
+truth = part2.space.lower + part2.space.width * np.linspace(0.3, 0.7, part2.space.size)
+target = FreefallProblem(part2, np.ones((3000, 3))).landing(truth)
+target = target + 1e-3 * np.random.default_rng(0).standard_normal(target.shape)
+problem = FreefallProblem(part2, target)
+starts = part2.space.lower + part2.space.width * np.array(
+    [np.full(part2.space.size, 0.5), np.linspace(0.35, 0.6, part2.space.size)])
+for record in refine(problem, starts, max_evaluations=30):
+    print([float(v).hex() for v in record.design], float(record.cost_after).hex())
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64",
+                    reason="OpenBLAS's names of x86-64 kernels")
+def test_the_refinement_is_the_same_bits_whatever_blas_kernels_the_cpu_gets():
+    """OpenBLAS picks its kernels by the CPU; OPENBLAS_CORETYPE forces a choice. The
+    refinement (a target it cannot reach, so that it takes many steps) must give the same
+    bits with each: with SciPy's least_squares it did not (Nehalem's kernels moved this
+    result in its 13th digit)."""
+    flags = open("/proc/cpuinfo").read()
+    cores = [None, "Nehalem"] + (["Haswell"] if " avx2" in flags else []) + (
+        ["SkylakeX"] if " avx512f" in flags else [])
+    outputs = {}
+    for core in cores:
+        env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
+        if core is not None:
+            env["OPENBLAS_CORETYPE"] = core
+        outputs[core] = subprocess.run([sys.executable, "-c", _BLAS_SCRIPT], env=env,
+                                       capture_output=True, text=True, check=True).stdout
+    assert outputs[None].count("\n") == 2
+    assert len(set(outputs.values())) == 1, outputs
+
+
+def test_the_bounded_least_squares_solver_against_independent_solutions():
+    """The refinement's solver on problems with known minimisers: a linear least-squares
+    problem (NumPy's lstsq inside the box; SciPy's lsq_linear with a bound active) and
+    Rosenbrock's residuals, to 1e-9."""
+    from scipy.optimize import lsq_linear
+
+    from robotprint.design.refine import bounded_least_squares, forward_differences
+
+    rng = np.random.default_rng(4)
+    a = rng.standard_normal((40, 3))
+    start = np.full(3, 0.5)
+    b = a @ np.array([0.2, 0.5, 0.7]) + 0.01 * rng.standard_normal(40)
+    free = np.linalg.lstsq(a, b, rcond=None)[0]
+    assert np.all((free > 0.0) & (free < 1.0))
+    u, _ = bounded_least_squares(lambda u: a @ u - b, lambda u, r: a, start, 50)
+    np.testing.assert_allclose(u, free, atol=1e-9)
+    b = a @ np.array([0.2, 1.3, 0.4])  # its unbounded minimiser is outside the box
+    reference = lsq_linear(a, b, bounds=(0.0, 1.0), tol=1e-14).x
+    assert abs(reference[1] - 1.0) < 1e-12
+    u, _ = bounded_least_squares(lambda u: a @ u - b, lambda u, r: a, start, 50)
+    np.testing.assert_allclose(u, reference, atol=1e-9)
+
+    def rosenbrock(v):
+        x, y = 4.0 * v - 2.0  # the box [-2, 2]^2
+        return np.array([10.0 * (y - x * x), 1.0 - x])
+
+    jacobian = forward_differences(lambda vs: np.stack([rosenbrock(v) for v in vs]))
+    u, best = bounded_least_squares(rosenbrock, jacobian, np.array([0.2, 0.9]), 200)
+    np.testing.assert_allclose(4.0 * u - 2.0, [1.0, 1.0], atol=1e-6)
+    assert best < 1e-12
+
+    def edge(v):  # not finite beyond 0.7: a trial step there is rejected, not taken
+        return np.array([v[0] - 0.9]) if v[0] <= 0.7 else np.array([np.nan])
+
+    u, best = bounded_least_squares(edge, lambda v, r: np.ones((1, 1)), np.array([0.5]), 60)
+    assert 0.6 < u[0] <= 0.7 and np.isfinite(best)
+
+
 def test_full_model_objective_matches_simulate(small):
     design = load_design("section2.2", ["numerics.duration=0.01"])
     sc = design.scenario

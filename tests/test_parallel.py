@@ -110,7 +110,7 @@ def test_an_unreachable_scheduler_is_an_input_error(monkeypatch):
         DaskExecutor(scheduler="tcp://127.0.0.1:1")
 
 
-def test_the_jacobian_as_one_batch_gives_the_same_refinement(case, monkeypatch):
+def test_the_jacobian_as_one_batch_gives_the_same_refinement(case):
     from robotprint.design import refine as refine_module
     from robotprint.design.problem import FullModelProblem
 
@@ -120,15 +120,13 @@ def test_the_jacobian_as_one_batch_gives_the_same_refinement(case, monkeypatch):
     designs = design.space.lower + design.space.width * rng.random((3, design.space.size))
     batch = problem.residuals_many(designs)
     np.testing.assert_array_equal(batch, np.stack([problem.residuals(x) for x in designs]))
-    if not refine_module._ACCEPTS_WORKERS:
-        pytest.skip("this SciPy's least_squares takes no map for the Jacobian")
     start = designs[:1]
     batches = []
     many = problem.residuals_many
     problem.residuals_many = lambda x: batches.append(len(x)) or many(x)
     batched = refine_module.refine(problem, start, max_evaluations=4, diff_step=1e-6)[0]
     assert batches and max(batches) == design.space.size  # the columns came as one batch
-    monkeypatch.setattr(refine_module, "_ACCEPTS_WORKERS", False)
+    problem.residuals_many = lambda x: np.stack([problem.residuals(row) for row in x])
     one_by_one = refine_module.refine(problem, start, max_evaluations=4, diff_step=1e-6)[0]
     np.testing.assert_array_equal(batched.design, one_by_one.design)
     assert batched.cost_after == one_by_one.cost_after < batched.cost_before

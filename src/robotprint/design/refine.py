@@ -1,25 +1,39 @@
-"""Gradient-based refinement of the best designs .
+"""Gradient-based refinement of the best designs.
 
-SciPy's bounded least squares (trust-region reflective) on the residual vector
-``landing - target`` (3N,), from each of the best distinct designs of the GA. At a design
-that reproduces the target both the sum of squares and Pi vanish, so the least-squares
-minimiser is the Pi minimiser there; elsewhere it is a close, smooth surrogate.
+Bounded least squares on the residual vector ``landing - target`` (3N,), from each of the
+best distinct designs of the GA. At a design that reproduces the target both the sum of
+squares and Pi vanish, so the least-squares minimiser is the Pi minimiser there;
+elsewhere it is a close, smooth surrogate.
+
+The solver (:func:`bounded_least_squares`) is a Levenberg-Marquardt iteration written
+here rather than taken from SciPy on purpose: its sums and its Cholesky factorisation are
+compiled loops that add in index order (Numba without fast-math neither reorders nor
+fuses them), and every other operation is an elementwise IEEE one, so its steps are the
+same bits on every machine. SciPy's ``least_squares`` goes through BLAS and LAPACK, whose
+kernels OpenBLAS picks per CPU; their last bits differ (AVX-512 against AVX2 kernels),
+and over a few accepted or rejected steps that moved the refined design (Pi 2.64e-3 on
+one machine, 2.98e-3 on another, for the same inputs and code).
 """
 
 from __future__ import annotations
 
-import inspect
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
+from numba import njit
 
 from robotprint.design.cost import cost
 from robotprint.design.problem import Problem
 
-#: Whether this SciPy's least_squares takes a map for the Jacobian's evaluations.
-_ACCEPTS_WORKERS = "workers" in inspect.signature(least_squares).parameters
+#: The finite-difference step, as a fraction of the search box, when none is given
+#: (the square root of the machine epsilon).
+DEFAULT_DIFF_STEP = math.sqrt(np.finfo(float).eps)
+
+#: The refinement stops when its step, as a fraction of the search box, is no longer
+#: than this in every coordinate.
+STEP_TOLERANCE = 1e-12
 
 
 @dataclass(frozen=True)
@@ -45,50 +59,221 @@ def distinct(designs: np.ndarray, costs: np.ndarray, count: int, width: np.ndarr
     return chosen
 
 
+@njit(cache=True, error_model="numpy")
+def _sum_of_squares(r: np.ndarray) -> float:
+    """sum(r^2) of r (m,), in index order."""
+    total = 0.0
+    for i in range(r.shape[0]):
+        total += r[i] * r[i]
+    return total
+
+
+@njit(cache=True, error_model="numpy")
+def _sum_of_products(x: np.ndarray, y: np.ndarray) -> float:
+    """sum(x y) of x, y (n,), in index order."""
+    total = 0.0
+    for i in range(x.shape[0]):
+        total += x[i] * y[i]
+    return total
+
+
+@njit(cache=True, error_model="numpy")
+def _matrix_vector(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """A x of A (n, n), x (n,), each entry summed in index order."""
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            out[i] += a[i, j] * x[j]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def _normal_equations(jac: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """J^T J (d, d) and J^T r (d,) of J (m, d), r (m,), each entry summed in index order."""
+    m, d = jac.shape
+    a = np.zeros((d, d))
+    g = np.zeros(d)
+    for k in range(m):
+        for i in range(d):
+            g[i] += jac[k, i] * r[k]
+            for j in range(i + 1):
+                a[i, j] += jac[k, i] * jac[k, j]
+    for i in range(d):
+        for j in range(i):
+            a[j, i] = a[i, j]
+    return a, g
+
+
+@njit(cache=True, error_model="numpy")
+def _damped_step(a: np.ndarray, g: np.ndarray, free: np.ndarray, damping: float,
+                 scale: np.ndarray) -> tuple[np.ndarray, bool]:
+    """p (len(free),) solving (A_ff + damping diag(scale_f)) p = -g_f by Cholesky, and
+    whether that matrix is positive definite (if not, p is meaningless)."""
+    n = free.shape[0]
+    low = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            total = a[free[i], free[j]] + (damping * scale[free[i]] if i == j else 0.0)
+            for k in range(j):
+                total -= low[i, k] * low[j, k]
+            if i == j:
+                if not total > 0.0:
+                    return np.zeros(n), False
+                low[i, i] = np.sqrt(total)
+            else:
+                low[i, j] = total / low[j, j]
+    y = np.zeros(n)
+    for i in range(n):
+        total = -g[free[i]]
+        for k in range(i):
+            total -= low[i, k] * y[k]
+        y[i] = total / low[i, i]
+    p = np.zeros(n)
+    for i in range(n - 1, -1, -1):
+        total = y[i]
+        for k in range(i + 1, n):
+            total -= low[k, i] * p[k]
+        p[i] = total / low[i, i]
+    return p, True
+
+
+def forward_differences(residuals_many: Callable[[np.ndarray], np.ndarray],
+                        diff_step: float = DEFAULT_DIFF_STEP
+                        ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The Jacobian J(u, r) (m, d) by forward differences of ``diff_step`` in the unit box
+    (stepping inwards at an upper bound), its d columns' residuals as one batch
+    ``residuals_many`` (k, d) -> (k, m)."""
+    def jacobian(u: np.ndarray, r: np.ndarray) -> np.ndarray:
+        h = np.where(u + diff_step <= 1.0, diff_step, -diff_step)
+        shifted = u[None, :] + np.diag(h)
+        return (residuals_many(shifted) - r[None, :]).T / h[None, :]
+    return jacobian
+
+
+def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
+                          jacobian: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                          u0: np.ndarray, max_evaluations: int) -> tuple[np.ndarray, float]:
+    """Minimise sum(r(u)^2) over the unit box [0, 1]^d by Levenberg-Marquardt.
+
+    Each iteration takes the Jacobian, fixes the coordinates on a bound whose gradient
+    points out of the box, and tries the damped Gauss-Newton step of the others (the
+    damping scaled per coordinate by the largest diagonal of J^T J seen, as in MINPACK),
+    projected onto the box; a step that lowers the sum is taken and the damping relaxed
+    by Nielsen's rule, a step that does not is retried with more damping. It stops when
+    the step is no longer than :data:`STEP_TOLERANCE` in every coordinate, the sum is
+    zero, or the evaluations are spent.
+
+    Parameters
+    ----------
+    residuals : callable
+        r(u): (d,) -> (m,).
+    jacobian : callable
+        J(u, r(u)): (m, d), e.g. :func:`forward_differences`.
+    u0 : (d,) start, within the box
+    max_evaluations : int
+        Evaluations of ``residuals`` at trial steps (the Jacobian's come on top), >= 1.
+
+    Returns
+    -------
+    (u (d,), sum of squares at u). Non-finite residuals at a trial step reject it; at
+    the start, or in the Jacobian or its products, they end the iteration where it is.
+    """
+    u = np.clip(np.asarray(u0, dtype=float), 0.0, 1.0)
+    r = residuals(u)
+    best = _sum_of_squares(r)
+    evaluations = 1
+    damping = 1e-6
+    growth = 2.0
+    scale = None
+    while evaluations < max_evaluations and np.isfinite(best) and best > 0.0:
+        jac = jacobian(u, r)
+        if not np.isfinite(jac).all():
+            break
+        a, g = _normal_equations(np.ascontiguousarray(jac), r)
+        if not (np.isfinite(a).all() and np.isfinite(g).all()):
+            break
+        free = np.flatnonzero(~(((u <= 0.0) & (g > 0.0)) | ((u >= 1.0) & (g < 0.0))))
+        if free.size == 0 or np.max(np.abs(g[free])) == 0.0:
+            break
+        # Marquardt's damping, each coordinate by the largest diagonal of J^T J it has had
+        # (as MINPACK does): steps that do not depend on the units of the parameters
+        scale = np.diag(a).copy() if scale is None else np.maximum(scale, np.diag(a))
+        scale = np.maximum(scale, 1e-30 * np.max(scale))
+        moved = False
+        while evaluations < max_evaluations:
+            p, definite = _damped_step(a, g, free, damping, scale)
+            if not definite:
+                damping = max(2.0 * damping, 1e-300)
+                continue
+            trial = u.copy()
+            trial[free] = np.clip(u[free] + p, 0.0, 1.0)
+            step = trial - u
+            if np.max(np.abs(step)) <= STEP_TOLERANCE:
+                break
+            r_trial = residuals(trial)
+            evaluations += 1
+            value = _sum_of_squares(r_trial)
+            # the Gauss-Newton model's fall: -(2 g.s + s.A.s)
+            predicted = -(2.0 * _sum_of_products(g, step)
+                          + _sum_of_products(step, _matrix_vector(a, step)))
+            if np.isfinite(value) and value < best and predicted > 0.0:
+                rho = (best - value) / predicted
+                damping *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                growth = 2.0
+                u, r, best, moved = trial, r_trial, value, True
+                break
+            damping *= growth
+            growth *= 2.0
+        if not moved:
+            break
+    return u, best
+
+
 def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400,
            diff_step: float | None = None,
            progress: Callable[[int], None] | None = None) -> list[Refinement]:
     """Refine each start (k, d) by bounded least squares; returns one record per start.
 
-    ``max_evaluations`` is SciPy's ``max_nfev``; ``diff_step`` its relative
-    finite-difference step. The Jacobian's columns are evaluated as one batch of designs
-    (SciPy >= 1.16's ``workers``; the same designs, so the same answer). ``progress``, if
-    given, is called with the number of residual evaluations so far (the refinement can
-    take minutes on the full model). A start whose residuals are not finite is kept as
-    it is.
+    :func:`bounded_least_squares` in the search box scaled to [0, 1]. ``max_evaluations``
+    counts residual evaluations at trial steps (those of the finite-difference Jacobian,
+    d per iteration, come on top); ``diff_step`` is the finite-difference step as a
+    fraction of the box (default :data:`DEFAULT_DIFF_STEP`). ``progress``, if given, is
+    called with the number of residual evaluations so far (the refinement can take
+    minutes on the full model). A start whose residuals are not finite is kept as it is,
+    and so is one the refinement does not improve.
     """
     space = problem.space
     records = []
     counted = [0]
 
-    def residuals(x: np.ndarray) -> np.ndarray:
-        counted[0] += 1
+    def design_of(u: np.ndarray) -> np.ndarray:
+        return space.lower + space.width * u
+
+    def tick(count: int) -> None:
+        counted[0] += count
         if progress is not None:
             progress(counted[0])
-        return problem.residuals(x)
 
-    def columns(_: object, points: object) -> list[np.ndarray]:
-        # SciPy's map for the finite-difference Jacobian: every column's design in one
-        # batch (the same points and residuals as one call each)
-        designs = np.array(list(points), dtype=float)
-        counted[0] += designs.shape[0]
-        if progress is not None:
-            progress(counted[0])
-        return list(problem.residuals_many(designs))
+    def residuals(u: np.ndarray) -> np.ndarray:
+        tick(1)
+        return problem.residuals(design_of(u))
 
-    batched = {"workers": columns} if _ACCEPTS_WORKERS else {}
+    def residuals_many(units: np.ndarray) -> np.ndarray:
+        tick(units.shape[0])
+        return problem.residuals_many(design_of(units))
 
+    jacobian = forward_differences(residuals_many,
+                                   DEFAULT_DIFF_STEP if diff_step is None else diff_step)
     for x0 in np.atleast_2d(starts):
         before = problem.evaluations
         c0 = cost(problem.landing(x0), problem.target)
         x, c1 = x0, c0
         if np.isfinite(c0):
-            fit = least_squares(residuals, x0, bounds=(space.lower, space.upper),
-                                x_scale=space.width, method="trf", xtol=1e-15, ftol=1e-15,
-                                gtol=1e-15, max_nfev=max_evaluations, diff_step=diff_step,
-                                **batched)
-            c1 = cost(problem.landing(fit.x), problem.target)
-            x = fit.x if c1 <= c0 else x0
+            u, _ = bounded_least_squares(residuals, jacobian,
+                                         (x0 - space.lower) / space.width, max_evaluations)
+            fitted = design_of(u)
+            c1 = cost(problem.landing(fitted), problem.target)
+            x = fitted if c1 <= c0 else x0
         records.append(Refinement(start=x0.copy(), design=np.array(x, dtype=float),
                                   cost_before=float(c0), cost_after=float(min(c0, c1)),
                                   evaluations=problem.evaluations - before))

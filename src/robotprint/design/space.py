@@ -130,7 +130,7 @@ class RefineSettings(_Table):
 
     enabled: StrictBool = Field(True, description="refine the best designs after the GA")
     method: Literal["least_squares", "cma"] = Field(
-        "least_squares", description="least_squares: SciPy's bounded trust-region least "
+        "least_squares", description="least_squares: bounded Levenberg-Marquardt least "
         "squares on the residuals (smooth objectives); cma: a local CMA-ES polish from the "
         "best design, derivative-free (the `seed` scheme's landing clamp makes the cost rough)")
     sigma: Finite = Field(0.02, gt=0.0, le=0.5,
@@ -140,11 +140,12 @@ class RefineSettings(_Table):
     starts: Integer = Field(4, ge=1, le=1000,
                             description="refine from this many best distinct designs")
     max_evaluations: Integer = Field(
-        400, ge=1, le=10**7, description="residual evaluations per start, as SciPy's max_nfev "
+        400, ge=1, le=10**7, description="residual evaluations per start at trial steps "
         "(those for the finite-difference Jacobian come on top)")
     diff_step: Finite | None = Field(
-        None, gt=0.0, description="relative finite-difference step (SciPy's default if "
-        "absent); the `seed` scheme's landing clamp wants a larger one, such as 1e-6")
+        None, gt=0.0, lt=0.5, description="finite-difference step as a fraction of the search "
+        "box (default 1.5e-8, the square root of the machine epsilon); the `seed` scheme's "
+        "landing clamp wants a larger one, such as 1e-6")
 
 
 class ArrayParameter(_Table):

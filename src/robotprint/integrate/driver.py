@@ -19,6 +19,8 @@ not interact, so each is followed in its own flight time):
   size sigma that ends on y = 0, found by safeguarded Newton iteration on y(sigma) with
   dy/dsigma = vy; the landing state is that partial step, with y = 0 exactly;
 - a droplet farther than ``domain_radius`` from the origin has left the domain;
+- once its block is done, a droplet that landed too hot for its cooling on the bed to be
+  followed (:func:`fail_too_hot`) is failed;
 - with ``record_interval > 0`` the states at flight times 0, interval, 2 interval, ...
   are recorded (cubic Hermite within each step).
 
