@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import robotprint as rp
+from robotprint.integrate import bed_coolable
 from robotprint.integrate.status import FAILED
 
 
@@ -21,6 +22,10 @@ def test_a_landing_too_hot_to_follow_is_reported_not_nan(small):
         assert np.isfinite(values).all()
     ordinary = rp.simulate(small.with_overrides({"numerics.duration": 0.01}))
     assert ordinary.landed.all() and np.isfinite(ordinary.final_temperature).all()
+    # the public check (what the many-body path uses) is the driver's rule
+    for run, expected in ((result, False), (ordinary, True)):
+        fine = bed_coolable(run.model, run.landing_temperature, run.landing_position)
+        assert (fine == expected).all()
 
 
 def test_the_seed_scheme_may_step_past_a_short_limit_and_the_result_still_reads(small):

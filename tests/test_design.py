@@ -149,21 +149,23 @@ for record in refine(problem, starts, max_evaluations=30):
 @pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64",
                     reason="OpenBLAS's names of x86-64 kernels")
 def test_the_refinement_is_the_same_bits_whatever_blas_kernels_the_cpu_gets():
-    """OpenBLAS picks its kernels by the CPU; OPENBLAS_CORETYPE forces a choice. The
-    refinement (a target it cannot reach, so that it takes many steps) must give the same
-    bits with each: with SciPy's least_squares it did not (Nehalem's kernels moved this
-    result in its 13th digit)."""
+    """OpenBLAS picks its kernels by the CPU, and NumPy its loops; OPENBLAS_CORETYPE and
+    NPY_DISABLE_CPU_FEATURES force a choice. The refinement (a target it cannot reach, so
+    that it takes many steps) must give the same bits with each: with SciPy's
+    least_squares it did not (Nehalem's kernels moved this result in its 13th digit)."""
     flags = open("/proc/cpuinfo").read()
-    cores = [None, "Nehalem"] + (["Haswell"] if " avx2" in flags else []) + (
-        ["SkylakeX"] if " avx512f" in flags else [])
-    outputs = {}
-    for core in cores:
-        env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
-        if core is not None:
-            env["OPENBLAS_CORETYPE"] = core
-        outputs[core] = subprocess.run([sys.executable, "-c", _BLAS_SCRIPT], env=env,
-                                       capture_output=True, text=True, check=True).stdout
-    assert outputs[None].count("\n") == 2
+    plain = {k: v for k, v in os.environ.items()
+             if k not in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")}
+    variants = {"default": {}, "Nehalem": {"OPENBLAS_CORETYPE": "Nehalem"}}
+    if " avx2" in flags:
+        variants["Haswell"] = {"OPENBLAS_CORETYPE": "Haswell"}
+    if " avx512f" in flags:
+        variants["SkylakeX"] = {"OPENBLAS_CORETYPE": "SkylakeX"}
+        variants["NumPy without AVX-512"] = {"NPY_DISABLE_CPU_FEATURES": "X86_V4"}
+    outputs = {name: subprocess.run([sys.executable, "-c", _BLAS_SCRIPT], env=plain | extra,
+                                    capture_output=True, text=True, check=True).stdout
+               for name, extra in variants.items()}
+    assert outputs["default"].count("\n") == 2
     assert len(set(outputs.values())) == 1, outputs
 
 

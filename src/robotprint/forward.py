@@ -88,6 +88,8 @@ def integrate_droplets(
     Returns
     -------
     Outcome
+        A droplet that landed too hot for its cooling on the bed to be followed has
+        status ``FAILED`` (see :func:`robotprint.integrate.bed_coolable`).
     """
     model = model or pack(scenario, field_on=field)
     count = initial.shape[0]

@@ -31,6 +31,9 @@ from robotprint.design.problem import Problem
 #: (the square root of the machine epsilon).
 DEFAULT_DIFF_STEP = math.sqrt(np.finfo(float).eps)
 
+#: The least damping (relative to J^T J's diagonal) of a Levenberg-Marquardt step.
+MIN_DAMPING = 1e-15
+
 #: The refinement stops when its step, as a fraction of the search box, is no longer
 #: than this in every coordinate.
 STEP_TOLERANCE = 1e-12
@@ -143,6 +146,9 @@ def forward_differences(residuals_many: Callable[[np.ndarray], np.ndarray],
     """The Jacobian J(u, r) (m, d) by forward differences of ``diff_step`` in the unit box
     (stepping inwards at an upper bound), its d columns' residuals as one batch
     ``residuals_many`` (k, d) -> (k, m)."""
+    if not 0.0 < diff_step < 0.5:
+        raise ValueError(f"diff_step: {diff_step!r}; a fraction of the box in (0, 0.5)")
+
     def jacobian(u: np.ndarray, r: np.ndarray) -> np.ndarray:
         h = np.where(u + diff_step <= 1.0, diff_step, -diff_step)
         shifted = u[None, :] + np.diag(h)
@@ -171,7 +177,8 @@ def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
         J(u, r(u)): (m, d), e.g. :func:`forward_differences`.
     u0 : (d,) start, within the box
     max_evaluations : int
-        Evaluations of ``residuals`` at trial steps (the Jacobian's come on top), >= 1.
+        Evaluations of ``residuals``, the start's included (the Jacobian's come on top),
+        >= 1.
 
     Returns
     -------
@@ -198,12 +205,14 @@ def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
         # Marquardt's damping, each coordinate by the largest diagonal of J^T J it has had
         # (as MINPACK does): steps that do not depend on the units of the parameters
         scale = np.diag(a).copy() if scale is None else np.maximum(scale, np.diag(a))
-        scale = np.maximum(scale, 1e-30 * np.max(scale))
+        scale = np.maximum(scale, max(1e-30 * float(np.max(scale)), 1e-300))
         moved = False
         while evaluations < max_evaluations:
             p, definite = _damped_step(a, g, free, damping, scale)
             if not definite:
-                damping = max(2.0 * damping, 1e-300)
+                damping *= 2.0
+                if not np.isfinite(damping):
+                    break
                 continue
             trial = u.copy()
             trial[free] = np.clip(u[free] + p, 0.0, 1.0)
@@ -218,12 +227,15 @@ def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
                           + _sum_of_products(step, _matrix_vector(a, step)))
             if np.isfinite(value) and value < best and predicted > 0.0:
                 rho = (best - value) / predicted
-                damping *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+                damping = max(damping * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3),
+                              MIN_DAMPING)
                 growth = 2.0
                 u, r, best, moved = trial, r_trial, value, True
                 break
             damping *= growth
             growth *= 2.0
+            if not np.isfinite(damping):
+                break
         if not moved:
             break
     return u, best
@@ -235,8 +247,8 @@ def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400,
     """Refine each start (k, d) by bounded least squares; returns one record per start.
 
     :func:`bounded_least_squares` in the search box scaled to [0, 1]. ``max_evaluations``
-    counts residual evaluations at trial steps (those of the finite-difference Jacobian,
-    d per iteration, come on top); ``diff_step`` is the finite-difference step as a
+    counts residual evaluations, the start's included (those of the finite-difference
+    Jacobian, d per iteration, come on top); ``diff_step`` is the finite-difference step as a
     fraction of the box (default :data:`DEFAULT_DIFF_STEP`). ``progress``, if given, is
     called with the number of residual evaluations so far (the refinement can take
     minutes on the full model). A start whose residuals are not finite is kept as it is,
@@ -273,7 +285,7 @@ def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400,
                                          (x0 - space.lower) / space.width, max_evaluations)
             fitted = design_of(u)
             c1 = cost(problem.landing(fitted), problem.target)
-            x = fitted if c1 <= c0 else x0
+            x = fitted if c1 < c0 else x0
         records.append(Refinement(start=x0.copy(), design=np.array(x, dtype=float),
                                   cost_before=float(c0), cost_after=float(min(c0, c1)),
                                   evaluations=problem.evaluations - before))

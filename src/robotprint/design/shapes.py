@@ -77,7 +77,8 @@ def shape_pattern(landing: np.ndarray, period: float, spacing: float,
     centre = _window_mean(flat, width)
     offset = flat - centre
     radius = _window_mean(np.linalg.norm(offset, axis=1)[:, None], width)[:, 0]
-    phi = np.arctan2(offset[:, 1], offset[:, 0])
+    # math.atan2, not NumPy's: its AVX-512 loop differs in the last bits between CPUs
+    phi = np.array([math.atan2(z, x) for x, z in offset])
     direction = np.column_stack([np.cos(phi), np.sin(phi)])
     if shape == "square":
         direction = 0.5 * math.sqrt(math.pi) * direction / np.max(np.abs(direction), axis=1,

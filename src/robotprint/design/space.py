@@ -140,8 +140,8 @@ class RefineSettings(_Table):
     starts: Integer = Field(4, ge=1, le=1000,
                             description="refine from this many best distinct designs")
     max_evaluations: Integer = Field(
-        400, ge=1, le=10**7, description="residual evaluations per start at trial steps "
-        "(those for the finite-difference Jacobian come on top)")
+        400, ge=1, le=10**7, description="residual evaluations per start, the start's "
+        "included (those for the finite-difference Jacobian come on top)")
     diff_step: Finite | None = Field(
         None, gt=0.0, lt=0.5, description="finite-difference step as a fraction of the search "
         "box (default 1.5e-8, the square root of the machine epsilon); the `seed` scheme's "

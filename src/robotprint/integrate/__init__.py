@@ -30,7 +30,6 @@ __all__ = ["BLOCK", "SCHEMES", "Droplets", "Outcome", "Scheme", "Settings", "Tab
 BLOCK = 128
 
 
-
 def settings_for(numerics, record_interval: float = 0.0) -> Settings:
     """Settings from a scenario's ``numerics`` table (and a recording interval, s)."""
     return Settings(float(numerics.dt), float(numerics.tolerance), int(numerics.max_steps),
@@ -55,6 +54,8 @@ def integrate(model: Model, scheme: Scheme, droplets: Droplets, settings: Settin
     Returns
     -------
     Outcome
+        A droplet that landed too hot for its cooling on the bed to be followed has
+        status ``FAILED`` (:func:`bed_coolable`).
     """
     count = droplets.initial.shape[0]
     capacity = 0

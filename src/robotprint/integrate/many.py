@@ -388,7 +388,8 @@ def run_many(scenario: Any, initial: np.ndarray, release_time: np.ndarray, end_t
     charge_now = np.full(count, props.charge)
     landed = np.flatnonzero(np.isfinite(landed_at))
     if tau is not None:
-        charge_now[landed] *= np.exp(-(end_time - landed_at[landed]) / tau)
+        # math.exp, not NumPy's: its AVX-512 loop differs in the last bits between CPUs
+        charge_now[landed] *= [math.exp(-(end_time - t) / tau) for t in landed_at[landed]]
     on_bed[dep_id[:deposited]] = on_bed_d[:deposited]
     temperature = None
     if thermal:

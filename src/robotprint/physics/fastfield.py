@@ -262,8 +262,11 @@ def _fitting(degree: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return cached
     powers = terms(degree)
     size = degree + 1
-    line = np.cos(np.pi * (np.arange(size) + 0.5) / size)
-    cheb = np.cos(np.outer(np.arange(size), np.arccos(line)))  # T_i(t_a)
+    angles = np.pi * (np.arange(size) + 0.5) / size
+    line = np.cos(angles)
+    # T_i(t_a) = cos(i arccos t_a), from the angles themselves: NumPy's arccos differs in
+    # its last bits between CPUs (its AVX-512 loop), its cos does not
+    cheb = np.cos(np.outer(np.arange(size), angles))
     transform = cheb * np.where(np.arange(size) == 0, 1.0, 2.0)[:, None] / size
     grid = np.stack(np.meshgrid(line, line, line, indexing="ij"), axis=-1).reshape(-1, 3)
     fit = np.einsum("ia,jb,kc->ijkabc", transform, transform, transform).reshape(
