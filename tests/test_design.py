@@ -280,6 +280,8 @@ def test_target_files_round_trip_and_bad_targets(tmp_path, small):
     ('[parameters]\n', "at least one free parameter"),
     ('[parameters]\n"arm.rates[0]" = [1.0, 2.0]\n[ga]\npopulation = 5\nparents = 4\n',
      "ga.population"),
+    ('[parameters]\n"arm.rates[0]" = [1.0, 2.0]\n[refine]\ndiff_step = 0.7\n',
+     "refine.diff_step"),
 ])
 def test_bad_design_files(tmp_path, course_file, text, words):
     path = tmp_path / "d.toml"
