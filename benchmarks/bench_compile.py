@@ -9,7 +9,8 @@ each: cold minus warm is the compilation.
 With ``--baseline SRC`` the same runs are made, interleaved, with the package found in
 SRC (another checkout's ``src`` folder), and the ratios are printed: the way to check a
 change to the compiled core does not make the first run slower. The machine's load moves
-single figures by 10-30 %; the interleaved medians of several rounds are steadier.
+single figures by 10-30 %; the interleaved medians of several rounds (the versions'
+order alternating) are steadier.
 
 Run: python benchmarks/bench_compile.py [--rounds 3] [--baseline ../old/src]
 """
@@ -55,12 +56,17 @@ def main() -> None:
     args = parser.parse_args()
     versions = {"this": None} | ({"baseline": args.baseline} if args.baseline else {})
     figures: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
-    for _ in range(args.rounds):
+    for round_ in range(args.rounds):
         for scheme in ("dopri5", "seed"):
-            for name, source in versions.items():
+            # the order of the versions alternates from round to round, so that whatever
+            # the machine carries from one run into the next falls on both
+            names = list(versions) if round_ % 2 == 0 else list(versions)[::-1]
+            for name in names:
                 with tempfile.TemporaryDirectory() as folder:
-                    cold = run(source, scheme, Path(folder))
-                    warm = run(source, scheme, Path(folder))
+                    cold = run(versions[name], scheme, Path(folder))
+                    warm = run(versions[name], scheme, Path(folder))
+                print(f"round {round_ + 1}: {name:9s} {scheme:7s} cold cpu {cold[0]:6.2f} s, "
+                      f"warm cpu {warm[0]:6.2f} s", flush=True)
                 figures.setdefault((name, scheme, "cold"), []).append(cold)
                 figures.setdefault((name, scheme, "warm"), []).append(warm)
     print(f"assignment preset, simulate, fresh interpreter; median of {args.rounds} rounds")

@@ -70,7 +70,8 @@ def integrate(model: Model, scheme: Scheme, droplets: Droplets, settings: Settin
                           zip(droplets, (float, float, np.int64), strict=True)))
     if droplets.group.min() < 0 or droplets.group.max() >= model.groups:
         raise ValueError("droplets.group: a droplet names a parameter group the model lacks")
-    compiled = kernels(model.composition, field=field_kind(model.arrays))
+    compiled = kernels(model.composition,
+                       field=field_kind(model.arrays, settings.field_single))
     tableau = scheme.tableau
 
     def task(first: int, last: int) -> None:

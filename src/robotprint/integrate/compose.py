@@ -59,10 +59,10 @@ def kernels(composition: Composition, template: str = "driver",
         A module of :mod:`robotprint.integrate` holding the marked block that the
         composed right-hand side replaces: ``driver`` (``run_blocks``,
         ``bed_temperatures``, ``rates_many``, ...).
-    field : {"direct", "tables"}
-        The bed's field summed directly, or looked up in the fast solver's tables
-        (:func:`robotprint.physics.coulomb.field_kind` of the model's arrays): each is
-        compiled only where it is used.
+    field : {"direct", "single", "tables"}
+        The bed's field summed directly in float64 or in float32, or looked up in the fast
+        solver's tables (:func:`robotprint.physics.coulomb.field_kind` of the model's
+        arrays and precision): each is compiled only where it is used.
     """
     key = (composition.digest, template, field)
     module = _LOADED.get(key)
@@ -90,7 +90,8 @@ def source(composition: Composition, template: str = "driver", field: str = "dir
 
 
 #: The function of :mod:`robotprint.physics.coulomb` a template's ``bed_field`` names.
-_FIELD_FUNCTIONS = {"direct": "bed_field", "tables": "bed_field_tables"}
+_FIELD_FUNCTIONS = {"direct": "bed_field", "single": "bed_field_single",
+                    "tables": "bed_field_tables"}
 
 
 # ---- source -----------------------------------------------------------------------------------

@@ -536,31 +536,30 @@ def fail_too_hot(lo, hi, final, status, groups, model):
         count += status[i] == _LANDED
     if count == 0:
         return
-    rows = 2 * count  # each landed droplet at theta, then at theta + delta
-    theta = np.empty((rows, 1))
-    where = np.empty((rows, 3))
-    group = np.empty(rows, dtype=np.int64)
+    theta = np.empty((2, count, 1))  # theta, then theta + delta
+    where = np.empty((count, 3))
+    group = np.empty(count, dtype=np.int64)
     delta = np.empty(count)
     c = 0
     for i in range(lo, hi):
         if status[i] == _LANDED:
             delta[c] = 1e-6 * max(abs(final[i, 6]), 1.0)
-            theta[c, 0] = final[i, 6]
-            theta[count + c, 0] = final[i, 6] + delta[c]
+            theta[0, c, 0] = final[i, 6]
+            theta[1, c, 0] = final[i, 6] + delta[c]
             for j in range(3):
                 where[c, j] = final[i, j]
-                where[count + c, j] = final[i, j]
             group[c] = groups[i]
-            group[count + c] = groups[i]
             c += 1
-    k = np.empty((rows, 1, 1))
-    bed_rates(rows, row_list(rows), theta, where, group, model.codes, model.bed,
-              model.bed_offsets, k, ZERO)
+    k = np.empty((count, 2, 1))  # the rate at theta (stage 0) and at theta + delta (1)
+    rows = row_list(count)
+    for s in range(2):
+        bed_rates(count, rows, theta[s], where, group, model.codes, model.bed,
+                  model.bed_offsets, k, np.int64(s))
     c = 0
     for i in range(lo, hi):
         if status[i] == _LANDED:
             rate = k[c, 0, 0]
-            slope = (k[count + c, 0, 0] - rate) / delta[c]
+            slope = (k[c, 1, 0] - rate) / delta[c]
             if not (np.isfinite(slope) and np.isfinite(rate) and abs(slope) * BED_STEP < 2.5):
                 status[i] = _FAILED
             c += 1
@@ -633,6 +632,6 @@ def rates_many(states, group, model, out):
     work = field_scratch(1, model.pixels)
     for i in range(count):
         todo[0] = i
-        field_rates(ONE, todo, states, ZERO, group, m, np.bool_(False), work, k, ZERO)
+        field_rates(ONE, todo, states, ZERO, group, m, None, work, k, ZERO)
         for j in range(STATE):
             out[i, j] = k[i, 0, j]

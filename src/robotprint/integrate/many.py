@@ -155,7 +155,9 @@ def run_many(scenario: Any, initial: np.ndarray, release_time: np.ndarray, end_t
     model = model or pack(scenario, field_on=field_on)
     if model.groups != 1:
         raise ValueError("model: the many-body driver takes one parameter group (one design)")
-    compiled = kernels(model.composition, template="system", field=field_kind(model.arrays))
+    single = scenario.numerics.field_precision == "single"
+    compiled = kernels(model.composition, template="system",
+                       field=field_kind(model.arrays, single))
     props = droplet_properties(scenario.droplet, scenario.material)
     radius, mass = props.radius, props.mass
     interactions = scenario.physics.interactions == "coulomb"
@@ -225,7 +227,6 @@ def run_many(scenario: Any, initial: np.ndarray, release_time: np.ndarray, end_t
     gravity = float(np.linalg.norm(scenario.fields.gravity))
     rest_accel = 1e-3 * max(gravity, 1e-300)
     domain2 = float(numerics.domain_radius) ** 2
-    single = numerics.field_precision == "single"
     sums = {"direct": 0, "fmm": 0}
     peak = np.zeros(count)  # the largest pair acceleration each droplet felt, m/s^2
 

@@ -119,43 +119,65 @@ def field_scratch(size, pixels):
 @compiled_inline
 def bed_field(count, todo, state, pixels, pixels32, softening2, single, tree, work):
     """The bed's field (V/m, per unit charge scale) at the points ``state[r, :3]`` of the
-    rows r in ``todo[:count]``, summed directly: three arrays whose first ``count``
-    entries hold it.
+    rows r in ``todo[:count]``, summed directly in float64: three arrays whose first
+    ``count`` entries hold it.
 
-    In float32 when ``single`` (``numerics.field_precision``), else in float64; one point
-    alone is summed across the pixels (:func:`field_at`), many across the points at once.
-    ``single`` None (a compiled caller's own argument) is one point, ``todo[0]``, in
-    float64: Numba then compiles only that way of the three.
-    ``tree`` is not used (see :func:`bed_field_tables`, the same call with the fast
-    solver's tables); ``work`` comes from :func:`field_scratch`.
+    One point alone is summed across the pixels (:func:`field_at`), many across the points
+    at once. ``single`` is ``numerics.field_precision == "single"``, which must be False
+    here (:func:`bed_field_single` is the float32 sum: each precision is a function of
+    its own, so that the kernels compile only the one they use, :func:`field_kind`);
+    None (a compiled caller's own argument) is one point, ``todo[0]``. ``tree`` is not
+    used (see :func:`bed_field_tables`, the same call with the fast solver's tables);
+    ``work`` comes from :func:`field_scratch`.
     """
     x, y, z, ex, ey, ez, x32, y32, z32, e32, one, scratch = work
     if pixels.shape[1] == 0 or count == 0:
         return ex, ey, ez
-    if single is None or (count == 1 and not single):
+    if single is None or count == 1:
+        if single:
+            raise ValueError("numerics.field_precision: kernels compiled for 'double'")
         r = todo[0]
         ex[0], ey[0], ez[0] = field_at(state[r, 0], state[r, 1], state[r, 2], pixels,
                                        softening2, one)
         return ex, ey, ez
     if single:
-        for c in range(count):
-            r = todo[c]
-            x32[c] = np.float32(state[r, 0])
-            y32[c] = np.float32(state[r, 1])
-            z32[c] = np.float32(state[r, 2])
-        field_at_many(x32, y32, z32, count, pixels32, np.float32(softening2), e32[0], e32[1],
-                      e32[2])
-        for c in range(count):
-            ex[c] = np.float64(e32[0, c])
-            ey[c] = np.float64(e32[1, c])
-            ez[c] = np.float64(e32[2, c])
-    else:
-        for c in range(count):
-            r = todo[c]
-            x[c] = state[r, 0]
-            y[c] = state[r, 1]
-            z[c] = state[r, 2]
-        field_at_many(x, y, z, count, pixels, softening2, ex, ey, ez)
+        raise ValueError("numerics.field_precision: kernels compiled for 'double'")
+    for c in range(count):
+        r = todo[c]
+        x[c] = state[r, 0]
+        y[c] = state[r, 1]
+        z[c] = state[r, 2]
+    field_at_many(x, y, z, count, pixels, softening2, ex, ey, ez)
+    return ex, ey, ez
+
+
+@compiled_inline
+def bed_field_single(count, todo, state, pixels, pixels32, softening2, single, tree, work):
+    """:func:`bed_field` summed in float32 (``numerics.field_precision = "single"``,
+    ``single`` True), one point or many alike; ``single`` None is one point, ``todo[0]``,
+    in float64, as in :func:`bed_field`.
+    """
+    x, y, z, ex, ey, ez, x32, y32, z32, e32, one, scratch = work
+    if pixels.shape[1] == 0 or count == 0:
+        return ex, ey, ez
+    if single is None:
+        r = todo[0]
+        ex[0], ey[0], ez[0] = field_at(state[r, 0], state[r, 1], state[r, 2], pixels,
+                                       softening2, one)
+        return ex, ey, ez
+    if not single:
+        raise ValueError("numerics.field_precision: kernels compiled for 'single'")
+    for c in range(count):
+        r = todo[c]
+        x32[c] = np.float32(state[r, 0])
+        y32[c] = np.float32(state[r, 1])
+        z32[c] = np.float32(state[r, 2])
+    field_at_many(x32, y32, z32, count, pixels32, np.float32(softening2), e32[0], e32[1],
+                  e32[2])
+    for c in range(count):
+        ex[c] = np.float64(e32[0, c])
+        ey[c] = np.float64(e32[1, c])
+        ez[c] = np.float64(e32[2, c])
     return ex, ey, ez
 
 
@@ -165,7 +187,7 @@ def bed_field_tables(count, todo, state, pixels, pixels32, softening2, single, t
     (:func:`robotprint.physics.fastfield.tree_field`, in float64, whatever ``single``).
 
     A separate function, so that a model without tables compiles none of the lookup (the
-    composition's kernels are compiled for one of the two: :func:`field_kind`).
+    composition's kernels are compiled for one of the three: :func:`field_kind`).
     """
     ex, ey, ez, scratch = work[3], work[4], work[5], work[11]
     if pixels.shape[1] == 0 or count == 0:
@@ -177,10 +199,13 @@ def bed_field_tables(count, todo, state, pixels, pixels32, softening2, single, t
     return ex, ey, ez
 
 
-def field_kind(arrays) -> str:
+def field_kind(arrays, single: bool = False) -> str:
     """Which bed-field function a model's kernels need: ``"tables"`` when its arrays hold
-    the fast solver's tables, else ``"direct"``."""
-    return "tables" if arrays.field_tree.degree >= 0 else "direct"
+    the fast solver's tables, else the direct sum, ``"single"`` in float32 (``single``:
+    ``numerics.field_precision == "single"``) or ``"direct"`` in float64."""
+    if arrays.field_tree.degree >= 0:
+        return "tables"
+    return "single" if single else "direct"
 
 def charge_scale(scenario) -> float:
     """The bed's charge scale, C: ``bed.pixel_charge`` when it is one number, else 1.
