@@ -133,15 +133,13 @@ def bed_field(count, todo, state, pixels, pixels32, softening2, single, tree, wo
     x, y, z, ex, ey, ez, x32, y32, z32, e32, one, scratch = work
     if pixels.shape[1] == 0 or count == 0:
         return ex, ey, ez
+    if single:
+        raise ValueError("numerics.field_precision: kernels compiled for 'double'")
     if single is None or count == 1:
-        if single:
-            raise ValueError("numerics.field_precision: kernels compiled for 'double'")
         r = todo[0]
         ex[0], ey[0], ez[0] = field_at(state[r, 0], state[r, 1], state[r, 2], pixels,
                                        softening2, one)
         return ex, ey, ez
-    if single:
-        raise ValueError("numerics.field_precision: kernels compiled for 'double'")
     for c in range(count):
         r = todo[c]
         x[c] = state[r, 0]
