@@ -128,3 +128,30 @@ def test_a_pack_of_the_wrong_size_is_refused(small):
         from robotprint.physics.registry import unregister
 
         unregister("wrong", "size")
+
+
+def test_a_model_compiles_each_slots_default_and_the_chosen_laws_only(assignment):
+    """The kernels of a scenario carry the laws it can use, not every registered one; a
+    scenario switching defaults off, or packed with the heat terms off as a design is,
+    shares the kernels of its printer."""
+    from robotprint.integrate.compose import source
+    from robotprint.physics.model import Model, pack
+
+    plain = pack(assignment).composition
+    text = source(plain)
+    assert "physics.drag = 'chow' | 'chow-seed-typo' (robotprint.physics.drag.chow)" in text
+    for left_out in ("lorentz.", "magnetic.", "external_field.", "drag.stokes",
+                     "thermal.whitaker", "user_submodels."):
+        assert f"robotprint.physics.{left_out}" not in text and left_out not in text
+    assert pack(assignment, thermal=False).composition == plain
+    assert pack(assignment.with_overrides({"physics.radiation": "off",
+                                           "physics.drag": "chow-seed-typo"})
+                ).composition == plain
+    magnetic = assignment.with_overrides({"physics.magnetic": "gradient"})
+    chosen = pack(magnetic)
+    assert chosen.composition != plain
+    assert "(robotprint.physics.magnetic.gradient)" in source(chosen.composition)
+    with pytest.raises(rp.InputError, match="physics.magnetic: 'gradient' is not compiled"):
+        pack(magnetic, laws=plain)
+    with pytest.raises(ValueError, match="physics.magnetic: 'gradient' is not compiled"):
+        Model(plain, chosen.arrays)

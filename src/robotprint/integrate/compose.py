@@ -1,7 +1,8 @@
 """Compile a composition of laws together with the driver that steps them through time.
 
 From a :class:`robotprint.physics.registry.Composition` (every slot with the laws of its
-options) this module writes the right-hand side of a droplet's equations,
+options, and which of them are compiled) this module writes the right-hand side of a
+droplet's equations,
 
 ``flight_rates(count, todo, state, first, groups, ex, ey, ez, codes, table, offsets,
 field_factor, k, stage)``
@@ -13,15 +14,17 @@ field_factor, k, stage)``
     dtheta/dt of droplets resting on the bed,
 
 as plain Python source, each slot a branch on the option code the scenario chose
-(``model.codes``). That source takes the place of the marked block at the top of
-:mod:`robotprint.integrate.driver`, and the whole is written to a file in the cache
-folder (:func:`cache_folder`) and imported with the laws bound to the names it calls.
-Numba then compiles laws, right-hand side and time stepping together (the laws inline)
-and caches the result on disk beside that file: the first run of a composition compiles,
-later runs load. The file's name carries a digest of the package's sources and of every
-law's code, so a changed law gets a new file.
+(``model.codes``) over the options the composition compiles. That source takes the place
+of the marked block at the top of :mod:`robotprint.integrate.driver`, and the whole is
+written to a file in the cache folder (:func:`cache_folder`) and imported with the laws
+bound to the names it calls. Numba then compiles laws, right-hand side and time stepping
+together (the laws inline) and caches the result on disk beside that file: the first run
+of a composition compiles, later runs load. The file's name carries a digest of the
+package's sources and of every law's code, so a changed law gets a new file.
 
-The built-in registry has one composition; registering a submodel makes another.
+A composition compiles each slot's default option and the options its scenarios chose
+(:func:`robotprint.physics.registry.composition`): scenarios that keep to the defaults
+share one; another choice of options, or a registered submodel, makes another.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ from robotprint.physics.registry import Composition, SlotLaws, Submodel, qualifi
 _HERE = Path(__file__).resolve().parent
 _BEGIN = "# >>> composed model"
 _END = "# <<< composed model"
-_LOADED: dict[tuple[str, str], ModuleType] = {}
+_LOADED: dict[tuple[str, str, str], ModuleType] = {}
 
 
 def kernels(composition: Composition, template: str = "driver",
@@ -125,7 +128,7 @@ def _composed_block(composition: Composition) -> str:
                       "            az += f * ez[c]"]
         elif slot.kind == "system":
             continue  # between droplets: the many-body driver applies it
-        elif slot.kind == "force" and slot.options:
+        elif slot.kind == "force" and _acting(slot, None):
             drag = slot.name == "drag"
             target = "dax, day, daz" if drag else "fx, fy, fz"
             lines += _dispatch(i, slot, None, target, "x, y, z, vx, vy, vz")
@@ -137,7 +140,7 @@ def _composed_block(composition: Composition) -> str:
     lines.append("        heat = 0.0")
     args = "theta, x, y, z, vx, vy, vz, dax, day, daz"
     for i, slot in heat:
-        if any("flight" in s.phases for s in slot.options):
+        if _acting(slot, "flight"):
             lines += _dispatch(i, slot, "flight", "rate", args)
             lines.append("            heat += rate")
     lines += [f"        k[row, stage, {j}] = {v}" for j, v in enumerate(
@@ -149,7 +152,7 @@ def _composed_block(composition: Composition) -> str:
                     "x, y, z = position[row, 0], position[row, 1], position[row, 2]",
                     "heat = 0.0"])
     for i, slot in heat:
-        if any("bed" in s.phases for s in slot.options):
+        if _acting(slot, "bed"):
             lines += _dispatch(i, slot, "bed", "rate",
                                "theta, x, y, z, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0")
             lines.append("            heat += rate")
@@ -168,7 +171,8 @@ def _loop(composition: Composition, phase: str, signature: str, body: list[str])
     lines = ["", "", "@compiled_only", f"def {signature}:"]
     reload = ["if group != current:", "    current = group"]
     for i, slot in enumerate(composition.slots):
-        if (phase == "bed" and slot.kind != "heat") or slot.kind == "system":
+        if (phase == "bed" and slot.kind != "heat") or slot.kind == "system" or (
+                slot.kind != "field" and not _acting(slot, phase)):
             continue
         lines.append(f"    code_{i} = codes[{i}]")
         if slot.kind == "field":
@@ -188,9 +192,9 @@ def _loop(composition: Composition, phase: str, signature: str, body: list[str])
 
 
 def _acting(slot: SlotLaws, phase: str | None) -> list[tuple[int, Submodel, list[int]]]:
-    """The laws of a slot's options that act in ``phase`` (all of a force slot's; every
-    phase for None), each once: (index of its first option, that option, the codes of
-    every option it serves).
+    """The compiled laws of a slot's options that act in ``phase`` (all of a force
+    slot's; every phase for None), each once: (index of its first option, that option,
+    the codes of every option it serves).
 
     Options that share a law and its number of parameters (``chow`` and
     ``chow-seed-typo``, which differ only in a parameter) share one call, so the law is
@@ -198,8 +202,8 @@ def _acting(slot: SlotLaws, phase: str | None) -> list[tuple[int, Submodel, list
     """
     laws: dict[tuple[int, int], tuple[int, Submodel, list[int]]] = {}
     for j, sub in enumerate(slot.options):
-        if sub.law is None or (slot.kind == "heat" and phase is not None
-                               and phase not in sub.phases):
+        if sub.law is None or j + 1 not in slot.compiled or (
+                slot.kind == "heat" and phase is not None and phase not in sub.phases):
             continue
         key = (id(sub.law), sub.size)
         if key in laws:

@@ -68,6 +68,9 @@ class Model:
     composition: Composition
     arrays: ModelArrays
 
+    def __post_init__(self) -> None:
+        self.composition.check(self.arrays.codes.tolist())
+
     @property
     def groups(self) -> int:
         """Number of parameter groups G."""
@@ -93,6 +96,9 @@ def _rows(scenario: Any, laws: Composition, field_on: bool,
             code = slot.code(option)
         except ValueError:
             raise InputError(f"physics.{slot.name}: '{option}' is not registered") from None
+        if code and code not in slot.compiled:
+            raise InputError(f"physics.{slot.name}: '{option}' is not compiled into the "
+                             "model's laws (a batch must choose the same submodels)")
         codes.append(code)
         sub = slot.options[code - 1] if code else None
         f: list[float] = []
@@ -146,7 +152,8 @@ def pack(scenario: Any, field_on: bool = True, thermal: bool = True,
         False switches every heat term off (temperatures then stay at release; the
         trajectories do not depend on them).
     laws : Composition, optional
-        Default: everything registered now.
+        Default: the composition of the scenario's choices
+        (:func:`robotprint.physics.registry.composition`).
     """
     return pack_groups([scenario], field_on, thermal, laws)
 
@@ -160,7 +167,7 @@ def pack_groups(scenarios: Sequence[Any], field_on: bool = True, thermal: bool =
     scale too. The fast field solver's tables (per unit charge scale) are the first
     scenario's.
     """
-    laws = laws or composition()
+    laws = laws or composition(_choices(sc) for sc in scenarios)
     rows = [_rows(sc, laws, field_on, thermal) for sc in scenarios]
     codes, flight, bed, pixels, _, tree = rows[0]
     for other in rows[1:]:

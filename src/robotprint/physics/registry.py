@@ -34,7 +34,7 @@ import contextlib
 import hashlib
 import inspect
 import weakref
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -314,11 +314,17 @@ def resolve(choice: Mapping[str, Any]) -> dict[str, str]:
 # ---- compositions ------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class SlotLaws:
-    """One slot of a composition: its name, kind and options (codes 1, 2, ... in order)."""
+    """One slot of a composition: its name, kind, options (codes 1, 2, ... in order) and
+    the codes of those whose laws are compiled into its kernels.
+
+    An option that is registered but not compiled keeps its code; a model that chooses it
+    cannot be made with this composition (:meth:`Composition.check`).
+    """
 
     name: str
     kind: Kind
     options: tuple[Submodel, ...]
+    compiled: frozenset[int]
 
     def code(self, option: str) -> int:
         """The option's code: 0 for ``off``, else its place among the options plus one."""
@@ -328,7 +334,8 @@ class SlotLaws:
 
 
 class Composition:
-    """A snapshot of the registry: every slot with the laws of its options, in order.
+    """A snapshot of the registry: every slot with its options, in order, and which of
+    their laws are compiled.
 
     The compiled kernels are made per composition
     (:mod:`robotprint.integrate.compose`); ``digest`` names it, from the package's
@@ -367,17 +374,59 @@ class Composition:
         """The slot called ``name``."""
         return self.slots[self.names.index(name)]
 
+    def check(self, codes: Sequence[int]) -> None:
+        """Raise ValueError unless ``codes`` (one per slot) choose compiled options only."""
+        if len(codes) != len(self.slots):
+            raise ValueError(f"codes: {len(codes)} given, the composition has "
+                             f"{len(self.slots)} slots")
+        for slot, code in zip(self.slots, codes, strict=True):
+            if code != 0 and code not in slot.compiled:
+                option = (slot.options[code - 1].name if 0 < code <= len(slot.options)
+                          else f"code {code}")
+                raise ValueError(f"physics.{slot.name}: '{option}' is not compiled into "
+                                 "this composition (make it with composition() of the "
+                                 "scenarios that choose it)")
 
-def composition() -> Composition:
-    """The composition of everything registered now."""
-    global _LAST
-    slots = tuple(SlotLaws(s.name, s.kind, tuple(s.options.values())) for s in SLOTS.values())
-    if _LAST is None or _LAST.slots != slots:  # every run asks: its digest is kept
-        _LAST = Composition(slots)
-    return _LAST
+
+def composition(chosen: Iterable[Mapping[str, str]] | None = None) -> Composition:
+    """The composition of the registry as it is now.
+
+    Parameters
+    ----------
+    chosen : iterable of mappings of slot name to option name, optional
+        The ``[physics]`` tables of the scenarios the kernels are for. Of each slot, its
+        default option and the options these name are compiled, and with them any
+        option sharing one of their laws (``chow-seed-typo`` shares ``chow``'s); the
+        others are left out of the kernels, so that a first run compiles only the laws
+        it can use. Scenarios that keep to the defaults, or switch them off (a design
+        packs the heat terms off), share one composition. Default: every registered
+        option.
+    """
+    tables = None if chosen is None else list(chosen)
+    slots = tuple(SlotLaws(s.name, s.kind, tuple(s.options.values()),
+                           _compiled(s, tables)) for s in SLOTS.values())
+    for known in _RECENT:  # every run asks: the digest is kept
+        if known.slots == slots:
+            return known
+    _RECENT.insert(0, Composition(slots))
+    del _RECENT[8:]
+    return _RECENT[0]
 
 
-_LAST: Composition | None = None
+#: The compositions made last, newest first.
+_RECENT: list[Composition] = []
+
+
+def _compiled(slot: Slot, tables: list[Mapping[str, str]] | None) -> frozenset[int]:
+    """The codes of ``slot``'s options compiled for scenarios choosing ``tables``."""
+    options = list(slot.options.values())
+    if tables is None:
+        return frozenset(range(1, len(options) + 1))
+    names = {slot.default} | {t.get(slot.name, slot.default) for t in tables}
+    laws = {id(slot.options[n].law) for n in names if n in slot.options}
+    # options without a law (the bed's field, the system slots) cost nothing: always in
+    return frozenset(j + 1 for j, sub in enumerate(options)
+                     if sub.law is None or id(sub.law) in laws)
 
 
 def qualified_name(law: Any) -> str:
@@ -425,7 +474,7 @@ def _digest(slots: tuple[SlotLaws, ...]) -> str:
     digest = hashlib.sha256(source_digest().encode())
     digest.update(numba.__version__.encode())
     for slot in slots:
-        digest.update(f"{slot.name}:{slot.kind}".encode())
+        digest.update(f"{slot.name}:{slot.kind}:{sorted(slot.compiled)}".encode())
         for sub in slot.options:
             digest.update(f"{sub.name}:{sub.phases}:{sub.size}".encode())
             if sub.law is not None:
