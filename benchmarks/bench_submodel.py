@@ -3,10 +3,10 @@
 Registers, as a user would, a copy of the uniform gravity and a copy of Chow's drag
 (the same arithmetic as the built-in laws, written outside the package), then times the
 `assignment` preset (3000 droplets, 100 pixels) with the built-in options and with the
-user's, on one thread, for the `seed` and `dopri5` schemes. Both runs use the same
-compiled composition (the registered laws are compiled in with the built-in ones), so the
-ratio measures what choosing a user's law costs. Also checks that the landing points
-agree (they are the same arithmetic).
+user's, on one thread, for the `seed` and `dopri5` schemes. The built-in run's kernels
+carry the default laws only; the user's carry every registered law (as any choice other
+than a default does), so the ratio measures what choosing a user's law costs a user.
+Also checks that the landing points agree (they are the same arithmetic).
 
 Run: python benchmarks/bench_submodel.py
 """

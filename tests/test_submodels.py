@@ -130,28 +130,63 @@ def test_a_pack_of_the_wrong_size_is_refused(small):
         unregister("wrong", "size")
 
 
-def test_a_model_compiles_each_slots_default_and_the_chosen_laws_only(assignment):
-    """The kernels of a scenario carry the laws it can use, not every registered one; a
-    scenario switching defaults off, or packed with the heat terms off as a design is,
-    shares the kernels of its printer."""
+def test_a_model_keeping_to_the_defaults_compiles_their_laws_only(assignment):
+    """The kernels of a scenario that keeps each slot to its default or off carry those
+    laws only; a design (heat terms packed off) shares them, and so does a scenario after
+    a registration it does not choose; any other choice compiles every registered law."""
     from robotprint.integrate.compose import source
     from robotprint.physics.model import Model, pack
+    from robotprint.physics.registry import composition, unregister
+
+    def laws(composition):  # the composed block's list of the laws it calls
+        block = source(composition).split("# >>> composed model", 1)[1]
+        return block.split("@compiled_only", 1)[0]
 
     plain = pack(assignment).composition
-    text = source(plain)
-    assert "physics.drag = 'chow' | 'chow-seed-typo' (robotprint.physics.drag.chow)" in text
-    for left_out in ("lorentz.", "magnetic.", "external_field.", "drag.stokes",
-                     "thermal.whitaker", "user_submodels."):
-        assert f"robotprint.physics.{left_out}" not in text and left_out not in text
+    called = laws(plain)
+    assert "physics.drag = 'chow' | 'chow-seed-typo' (robotprint.physics.drag.chow)" in called
+    assert "robotprint.physics.gravity.uniform" in called
+    for left_out in ("lorentz", "magnetic", "external_field", "stokes", "whitaker", "user_"):
+        assert left_out not in called
     assert pack(assignment, thermal=False).composition == plain
     assert pack(assignment.with_overrides({"physics.radiation": "off",
-                                           "physics.drag": "chow-seed-typo"})
+                                           "physics.drag": "chow-seed-typo",
+                                           "physics.interactions": "coulomb"})
                 ).composition == plain
+    rp.register_force("gravity", "unused", user_submodels.lift, user_submodels.pack_lift, 1)
+    try:
+        assert pack(assignment).composition == plain
+    finally:
+        unregister("gravity", "unused")
     magnetic = assignment.with_overrides({"physics.magnetic": "gradient"})
     chosen = pack(magnetic)
-    assert chosen.composition != plain
-    assert "(robotprint.physics.magnetic.gradient)" in source(chosen.composition)
+    assert chosen.composition == composition() != plain
+    everything = laws(chosen.composition)
+    for law in ("magnetic.gradient", "lorentz.lorentz", "drag.stokes", "user_submodels.lift"):
+        assert law in everything
+    assert pack(magnetic, thermal=False).composition == chosen.composition
     with pytest.raises(rp.InputError, match="physics.magnetic: 'gradient' is not compiled"):
         pack(magnetic, laws=plain)
     with pytest.raises(ValueError, match="physics.magnetic: 'gradient' is not compiled"):
         Model(plain, chosen.arrays)
+
+
+def test_kernels_of_the_defaults_give_the_bits_of_kernels_of_every_law(assignment):
+    """The right-hand side compiled for the default laws alone equals the one carrying
+    every registered law, in flight and on the bed."""
+    from robotprint.integrate import bed_temperatures, derivatives
+    from robotprint.physics.model import pack
+    from robotprint.physics.registry import composition
+
+    pruned, full = pack(assignment), pack(assignment, laws=composition())
+    assert pruned.composition != full.composition
+    rng = np.random.default_rng(3)
+    states = np.column_stack([rng.uniform(-0.1, 0.1, (50, 3)) + [0.0, 0.2, 0.0],
+                              rng.uniform(-2.0, 2.0, (50, 3)), rng.uniform(300, 500, 50)])
+    first = derivatives(pruned, states)
+    assert np.isfinite(first).all() and np.abs(first[:, 3:]).min() > 0.0
+    np.testing.assert_array_equal(first, derivatives(full, states))
+    theta, elapsed, where = states[:, 6], np.full(50, 0.3), states[:, :3] * [1.0, 0.0, 1.0]
+    cooled = bed_temperatures(pruned, theta, elapsed, where)
+    assert (cooled < theta).all()
+    np.testing.assert_array_equal(cooled, bed_temperatures(full, theta, elapsed, where))

@@ -22,9 +22,9 @@ together (the laws inline) and caches the result on disk beside that file: the f
 of a composition compiles, later runs load. The file's name carries a digest of the
 package's sources and of every law's code, so a changed law gets a new file.
 
-A composition compiles each slot's default option and the options its scenarios chose
-(:func:`robotprint.physics.registry.composition`): scenarios that keep to the defaults
-share one; another choice of options, or a registered submodel, makes another.
+A scenario that keeps to each slot's default option (or off) has a composition of the
+defaults' laws only; any other choice, one of every registered law
+(:func:`robotprint.physics.registry.composition`).
 """
 
 from __future__ import annotations

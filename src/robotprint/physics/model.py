@@ -98,7 +98,8 @@ def _rows(scenario: Any, laws: Composition, field_on: bool,
             raise InputError(f"physics.{slot.name}: '{option}' is not registered") from None
         if code and code not in slot.compiled:
             raise InputError(f"physics.{slot.name}: '{option}' is not compiled into the "
-                             "model's laws (a batch must choose the same submodels)")
+                             "laws given (they were made for scenarios that do not choose "
+                             "it; every design of a batch must choose the same submodels)")
         codes.append(code)
         sub = slot.options[code - 1] if code else None
         f: list[float] = []

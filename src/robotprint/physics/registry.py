@@ -6,9 +6,9 @@ slot: an option name, a **law** (a function compiled with ``numba.njit`` that ac
 droplet) and a **pack** function that reads the law's parameters from a scenario. Each
 built-in submodel registers itself, beside its law, in its own module
 (:mod:`robotprint.physics.gravity`, :mod:`~robotprint.physics.drag`, ...); a user's
-submodel registers the same way (:func:`register_force`, :func:`register_heat`) and is then
-compiled into the same right-hand side as the built-in ones
-(:mod:`robotprint.physics.compose`), so it runs with every scheme, executor and batch.
+submodel registers the same way (:func:`register_force`, :func:`register_heat`) and, when a
+scenario chooses it, is compiled into one right-hand side with the built-in ones
+(:mod:`robotprint.integrate.compose`), so it runs with every scheme, executor and batch.
 
 The two interfaces a law can have:
 
@@ -385,7 +385,7 @@ class Composition:
                           else f"code {code}")
                 raise ValueError(f"physics.{slot.name}: '{option}' is not compiled into "
                                  "this composition (make it with composition() of the "
-                                 "scenarios that choose it)")
+                                 "[physics] tables that choose it)")
 
 
 def composition(chosen: Iterable[Mapping[str, str]] | None = None) -> Composition:
@@ -394,17 +394,20 @@ def composition(chosen: Iterable[Mapping[str, str]] | None = None) -> Compositio
     Parameters
     ----------
     chosen : iterable of mappings of slot name to option name, optional
-        The ``[physics]`` tables of the scenarios the kernels are for. Of each slot, its
-        default option and the options these name are compiled, and with them any
-        option sharing one of their laws (``chow-seed-typo`` shares ``chow``'s); the
-        others are left out of the kernels, so that a first run compiles only the laws
-        it can use. Scenarios that keep to the defaults, or switch them off (a design
-        packs the heat terms off), share one composition. Default: every registered
-        option.
+        The ``[physics]`` tables of the scenarios the kernels are for. While each of them
+        keeps every slot to its default option or off, only the defaults' laws are
+        compiled (with any option sharing one: ``chow-seed-typo`` shares ``chow``'s), so
+        that the common first run compiles no law it cannot use; a scenario choosing
+        any other option gets every registered law, so that trying options costs one
+        more compilation, not one per combination. A design, which packs the heat terms
+        off, shares its printer's composition either way. Default: every registered law.
     """
     tables = None if chosen is None else list(chosen)
-    slots = tuple(SlotLaws(s.name, s.kind, tuple(s.options.values()),
-                           _compiled(s, tables)) for s in SLOTS.values())
+    defaults = tables is not None and all(
+        slot.code(t.get(slot.name, slot.default)) in _compiled(slot, True) | {0}
+        for t in tables for slot in SLOTS.values())
+    slots = tuple(SlotLaws(s.name, s.kind, tuple(s.options.values()), _compiled(s, defaults))
+                  for s in SLOTS.values())
     for known in _RECENT:  # every run asks: the digest is kept
         if known.slots == slots:
             return known
@@ -417,16 +420,17 @@ def composition(chosen: Iterable[Mapping[str, str]] | None = None) -> Compositio
 _RECENT: list[Composition] = []
 
 
-def _compiled(slot: Slot, tables: list[Mapping[str, str]] | None) -> frozenset[int]:
-    """The codes of ``slot``'s options compiled for scenarios choosing ``tables``."""
+def _compiled(slot: Slot, defaults: bool) -> frozenset[int]:
+    """The codes of ``slot``'s options compiled: all, or (``defaults``) those of options
+    sharing the default's law and those without a law (the bed's field, the system
+    slots: they cost nothing to compile)."""
     options = list(slot.options.values())
-    if tables is None:
+    if not defaults:
         return frozenset(range(1, len(options) + 1))
-    names = {slot.default} | {t.get(slot.name, slot.default) for t in tables}
-    laws = {id(slot.options[n].law) for n in names if n in slot.options}
-    # options without a law (the bed's field, the system slots) cost nothing: always in
+    default = slot.options.get(slot.default)
+    law = None if default is None else id(default.law)
     return frozenset(j + 1 for j, sub in enumerate(options)
-                     if sub.law is None or id(sub.law) in laws)
+                     if sub.law is None or id(sub.law) == law)
 
 
 def qualified_name(law: Any) -> str:
@@ -471,12 +475,15 @@ def _code_digest_of(law: Any) -> str:
 
 
 def _digest(slots: tuple[SlotLaws, ...]) -> str:
+    # what the composed source depends on: the slots' places and the compiled options
+    # (registering an option that no scenario chooses leaves it alone)
     digest = hashlib.sha256(source_digest().encode())
     digest.update(numba.__version__.encode())
-    for slot in slots:
-        digest.update(f"{slot.name}:{slot.kind}:{sorted(slot.compiled)}".encode())
-        for sub in slot.options:
-            digest.update(f"{sub.name}:{sub.phases}:{sub.size}".encode())
+    for i, slot in enumerate(slots):
+        digest.update(f"{i}:{slot.name}:{slot.kind}".encode())
+        for code in sorted(slot.compiled):
+            sub = slot.options[code - 1]
+            digest.update(f"{code}:{sub.name}:{sub.phases}:{sub.size}".encode())
             if sub.law is not None:
                 digest.update(_code_digest(sub.law).encode())
     return digest.hexdigest()
