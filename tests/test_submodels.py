@@ -190,3 +190,16 @@ def test_kernels_of_the_defaults_give_the_bits_of_kernels_of_every_law(assignmen
     cooled = bed_temperatures(pruned, theta, elapsed, where)
     assert (cooled < theta).all()
     np.testing.assert_array_equal(cooled, bed_temperatures(full, theta, elapsed, where))
+
+
+def test_a_scenario_choosing_an_option_unregistered_since_is_refused_by_name(assignment):
+    from robotprint.physics.model import pack
+    from robotprint.physics.registry import unregister
+
+    rp.register_force("gravity", "gone", user_submodels.lift, user_submodels.pack_lift, 1)
+    try:
+        chooser = assignment.with_overrides({"physics.gravity": "gone"})
+    finally:
+        unregister("gravity", "gone")
+    with pytest.raises(rp.InputError, match="physics.gravity: 'gone' is not registered"):
+        pack(chooser)

@@ -403,11 +403,15 @@ def composition(chosen: Iterable[Mapping[str, str]] | None = None) -> Compositio
         off, shares its printer's composition either way. Default: every registered law.
     """
     tables = None if chosen is None else list(chosen)
+    pruned = {name: _compiled(slot, True) for name, slot in SLOTS.items()}
+    # by name, so that an option no longer registered reaches pack's error, not a lookup's
+    kept = {name: {"off"} | {option for j, option in enumerate(slot.options)
+                             if j + 1 in pruned[name]} for name, slot in SLOTS.items()}
     defaults = tables is not None and all(
-        slot.code(t.get(slot.name, slot.default)) in _compiled(slot, True) | {0}
-        for t in tables for slot in SLOTS.values())
-    slots = tuple(SlotLaws(s.name, s.kind, tuple(s.options.values()), _compiled(s, defaults))
-                  for s in SLOTS.values())
+        t.get(name, slot.default) in kept[name] for t in tables for name, slot in SLOTS.items())
+    slots = tuple(SlotLaws(s.name, s.kind, tuple(s.options.values()),
+                           pruned[name] if defaults else _compiled(s, False))
+                  for name, s in SLOTS.items())
     for known in _RECENT:  # every run asks: the digest is kept
         if known.slots == slots:
             return known
