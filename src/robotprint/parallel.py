@@ -23,7 +23,7 @@ import os
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from concurrent.futures import TimeoutError as FutureTimeout
 from pathlib import Path
 from typing import Any
@@ -49,13 +49,15 @@ def run_in_threads(task: Callable[[int, int], None], count: int, threads: int | 
     """Call ``task(first, last)`` over ``range(count)`` in contiguous chunks on threads.
 
     The compiled kernels release the GIL, so the chunks run in parallel; how the range is
-    cut changes nothing in the results. Ctrl-C sets ``cancel[0]`` (which the kernels
-    check at every step), waits for the running chunks to return and re-raises.
+    cut changes nothing in the results. The threads are kept between calls
+    (:func:`_pool`). Ctrl-C sets ``cancel[0]`` (which the kernels check at every step),
+    waits for the running chunks to return and re-raises.
 
     Parameters
     ----------
     task : callable
-        ``task(first, last)`` does items ``first .. last - 1``.
+        ``task(first, last)`` does items ``first .. last - 1``; it must not call
+        :func:`run_in_threads` itself (its chunk would wait on the pool it occupies).
     count : int
     threads : int, optional
         Default: every core.
@@ -64,22 +66,49 @@ def run_in_threads(task: Callable[[int, int], None], count: int, threads: int | 
     threads = max(1, min(threads or os.cpu_count() or 1, count))
     size = max(1, math.ceil(count / (threads * 8)))
     edges = [(a, min(count, a + size)) for a in range(0, count, size)]
-    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="robotprint") as pool:
-        futures = [pool.submit(task, a, b) for a, b in edges]
-        try:
-            for future in futures:
-                while True:
-                    try:
-                        future.result(timeout=0.25)
-                        break
-                    except FutureTimeout:
-                        continue
-        except BaseException:
-            if cancel is not None:
-                cancel[0] = 1
-            for future in futures:
-                future.cancel()
-            raise
+    pool = _pool(threads)
+    futures = [pool.submit(task, a, b) for a, b in edges]
+    try:
+        for future in futures:
+            while True:
+                try:
+                    future.result(timeout=0.25)
+                    break
+                except FutureTimeout:
+                    continue
+    except BaseException:
+        if cancel is not None:
+            cancel[0] = 1
+        for future in futures:
+            future.cancel()
+        wait(futures)
+        raise
+
+
+#: The thread pools of :func:`run_in_threads`, by size: starting a pool's threads took
+#: about 0.9 ms, a quarter of the integration of a pruning stage's 94 droplets.
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    """The kept pool of ``threads`` threads."""
+    with _POOLS_LOCK:
+        pool = _POOLS.get(threads)
+        if pool is None:
+            pool = _POOLS[threads] = ThreadPoolExecutor(max_workers=threads,
+                                                        thread_name_prefix="robotprint")
+        return pool
+
+
+def _forget_pools() -> None:
+    """In a forked child: the parent's pool threads do not exist there."""
+    global _POOLS_LOCK
+    _POOLS.clear()
+    _POOLS_LOCK = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget_pools)
 
 
 _UNPICKLED: dict[str, Any] = {}

@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
@@ -26,8 +27,25 @@ __all__ = ["BLOCK", "SCHEMES", "Droplets", "Outcome", "Scheme", "Settings", "Tab
            "bed_coolable", "bed_temperatures", "derivatives", "get_scheme", "integrate",
            "register_scheme", "settings_for"]
 
-#: Droplets stepped together (their stages share one vectorised pixel sum).
+#: Droplets stepped together (their stages share one vectorised pixel sum), at most.
 BLOCK = 128
+
+#: Blocks are a multiple of this many droplets: the pixel sum's vector loop leaves the
+#: rest of a block to scalar code (blocks of 126 rather than 128 droplets cost 15 %).
+LANES = 8
+
+
+def block_size(count: int, threads: int | None = None) -> int:
+    """Droplets stepped together in a call of ``count`` droplets on ``threads`` threads.
+
+    At most :data:`BLOCK`, in a number of blocks that is a multiple of the threads, as
+    equal as can be: a call of a few hundred droplets (a pruning stage) cut into blocks of
+    128 left a thread idle for part of it. Results do not depend on it: droplets are
+    stepped independently.
+    """
+    workers = max(1, threads or os.cpu_count() or 1)
+    blocks = workers * math.ceil(count / (workers * BLOCK))
+    return min(BLOCK, -(-math.ceil(count / blocks) // LANES) * LANES)
 
 
 def settings_for(numerics, record_interval: float = 0.0) -> Settings:
@@ -74,11 +92,13 @@ def integrate(model: Model, scheme: Scheme, droplets: Droplets, settings: Settin
                        field=field_kind(model.arrays, settings.field_single))
     tableau = scheme.tableau
 
+    block = block_size(count, threads)
+
     def task(first: int, last: int) -> None:
-        compiled.run_blocks(first, last, BLOCK, droplets, model.arrays, tableau, settings, out)
+        compiled.run_blocks(first, last, block, droplets, model.arrays, tableau, settings, out)
 
     settings.cancel[0] = 0
-    run_in_threads(task, math.ceil(count / BLOCK), threads, settings.cancel)
+    run_in_threads(task, math.ceil(count / block), threads, settings.cancel)
     return out
 
 
