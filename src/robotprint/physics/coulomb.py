@@ -28,6 +28,11 @@ from robotprint.physics.registry import register_field, register_slot
 #: Electric permittivity used by the course module, F/m.
 EPSILON_0 = 8.854e-12
 
+#: :func:`field_at_many` pads its points to a multiple of this (eight float32 lanes of
+#: AVX2): the vector loop leaves the rest to scalar square roots and divisions, which on a
+#: block whose droplets have begun to land cost more than the padding.
+LANES = 8
+
 
 @njit(error_model="numpy", inline="always")
 def point_charge(dx, dy, dz, q, softening2):
@@ -76,10 +81,19 @@ def field_at_many(x, y, z, count, pixels, softening2, ex, ey, ez):
     """Field at the first ``count`` of many points, written into ``ex, ey, ez`` (V/m).
 
     Pixel-outer, point-inner: the inner loop runs across points and vectorises. Works
-    for float64 and float32 operands alike (the single-precision sum).
+    for float64 and float32 operands alike (the single-precision sum). Where the arrays
+    have room, the points are padded to a multiple of :data:`LANES` with copies of the
+    last one (entries ``count`` on of ``x, y, z, ex, ey, ez`` are overwritten), so that no
+    point is left to the vector loop's scalar remainder.
     """
     px, py, pz, pq = pixels[0], pixels[1], pixels[2], pixels[3]
-    for i in range(count):
+    width = min(-(-count // LANES) * LANES, x.shape[0], y.shape[0], z.shape[0],
+                ex.shape[0], ey.shape[0], ez.shape[0])
+    for i in range(count, width):
+        x[i] = x[count - 1]
+        y[i] = y[count - 1]
+        z[i] = z[count - 1]
+    for i in range(width):
         ex[i] = 0.0
         ey[i] = 0.0
         ez[i] = 0.0
@@ -88,7 +102,7 @@ def field_at_many(x, y, z, count, pixels, softening2, ex, ey, ez):
         qy = py[p]
         qz = pz[p]
         q = pq[p]
-        for i in range(count):
+        for i in range(width):
             fx, fy, fz = point_charge(x[i] - qx, y[i] - qy, z[i] - qz, q, softening2)
             ex[i] += fx
             ey[i] += fy
@@ -109,10 +123,12 @@ from robotprint.physics.fastfield import (  # noqa: E402 (it uses point_charge)
 
 @compiled_only
 def field_scratch(size, pixels):
-    """Work arrays for :func:`bed_field` on up to ``size`` points."""
-    return (np.empty(size), np.empty(size), np.empty(size), np.zeros(size), np.zeros(size),
-            np.zeros(size), np.empty(size, dtype=np.float32), np.empty(size, dtype=np.float32),
-            np.empty(size, dtype=np.float32), np.empty((3, size), dtype=np.float32),
+    """Work arrays for :func:`bed_field` on up to ``size`` points (with room for the
+    padding of :func:`field_at_many`)."""
+    room = -(-size // LANES) * LANES
+    return (np.empty(room), np.empty(room), np.empty(room), np.zeros(room), np.zeros(room),
+            np.zeros(room), np.empty(room, dtype=np.float32), np.empty(room, dtype=np.float32),
+            np.empty(room, dtype=np.float32), np.empty((3, room), dtype=np.float32),
             np.empty((3, pixels.shape[1])), np.empty(SCRATCH))
 
 
