@@ -97,11 +97,27 @@ def field_at_many(x, y, z, count, pixels, softening2, ex, ey, ez):
         ex[i] = 0.0
         ey[i] = 0.0
         ez[i] = 0.0
-    for p in range(px.shape[0]):
-        qx = px[p]
-        qy = py[p]
-        qz = pz[p]
-        q = pq[p]
+    n = px.shape[0]
+    first = 0
+    # Four pixels a pass over the points (a quarter of the passes' loads and stores); each
+    # point's sum still takes them one by one in pixel order, so the bits do not change.
+    while first + 4 <= n:
+        ax, ay, az, aq = px[first], py[first], pz[first], pq[first]
+        bx, by, bz, bq = px[first + 1], py[first + 1], pz[first + 1], pq[first + 1]
+        cx, cy, cz, cq = px[first + 2], py[first + 2], pz[first + 2], pq[first + 2]
+        dx, dy, dz, dq = px[first + 3], py[first + 3], pz[first + 3], pq[first + 3]
+        for i in range(width):
+            xi, yi, zi = x[i], y[i], z[i]
+            fx, fy, fz = point_charge(xi - ax, yi - ay, zi - az, aq, softening2)
+            gx, gy, gz = point_charge(xi - bx, yi - by, zi - bz, bq, softening2)
+            hx, hy, hz = point_charge(xi - cx, yi - cy, zi - cz, cq, softening2)
+            kx, ky, kz = point_charge(xi - dx, yi - dy, zi - dz, dq, softening2)
+            ex[i] = (((ex[i] + fx) + gx) + hx) + kx
+            ey[i] = (((ey[i] + fy) + gy) + hy) + ky
+            ez[i] = (((ez[i] + fz) + gz) + hz) + kz
+        first += 4
+    for p in range(first, n):
+        qx, qy, qz, q = px[p], py[p], pz[p], pq[p]
         for i in range(width):
             fx, fy, fz = point_charge(x[i] - qx, y[i] - qy, z[i] - qz, q, softening2)
             ex[i] += fx
