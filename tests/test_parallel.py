@@ -131,3 +131,29 @@ def test_the_jacobian_as_one_batch_gives_the_same_refinement(case):
     np.testing.assert_array_equal(batched.design, one_by_one.design)
     assert batched.cost_after == one_by_one.cost_after < batched.cost_before
     assert batched.evaluations == one_by_one.evaluations
+
+
+def _integrate_in_child(queue) -> None:
+    sc = rp.load_scenario("example", ["numerics.scheme = 'seed'"])
+    queue.put(rp.simulate(sc, threads=2).landing_position)
+
+
+def test_threads_work_in_a_forked_child():
+    """The kept thread pools are not inherited by a forked process (its threads would not
+    exist there, and a call would wait for them for ever)."""
+    import multiprocessing
+
+    sc = rp.load_scenario("example", ["numerics.scheme = 'seed'"])
+    here = rp.simulate(sc, threads=2).landing_position  # the parent's pool now exists
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=_integrate_in_child, args=(queue,), daemon=True)
+    child.start()
+    try:
+        there = queue.get(timeout=300)
+        child.join(timeout=60)
+    finally:
+        if child.is_alive():
+            child.terminate()
+    assert child.exitcode == 0
+    np.testing.assert_array_equal(there, here)

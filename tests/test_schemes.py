@@ -17,7 +17,17 @@ from conftest import fit_slope, gravity_only
 from robotprint.errors import InputError
 from robotprint.forward import initial_states
 from robotprint.freefall import freefall_landing
-from robotprint.integrate import SCHEMES, Droplets, Scheme, derivatives, integrate, settings_for
+from robotprint.integrate import (
+    BLOCK,
+    LANES,
+    SCHEMES,
+    Droplets,
+    Scheme,
+    block_size,
+    derivatives,
+    integrate,
+    settings_for,
+)
 from robotprint.integrate.schemes import register_scheme
 from robotprint.integrate.status import FAILED, LANDED, NOT_LANDED
 from robotprint.physics.model import pack
@@ -275,6 +285,43 @@ def test_same_result_on_any_number_of_threads(assignment):
         two = rp.simulate(assignment, scheme=scheme, threads=2)
         np.testing.assert_array_equal(one.landing_position, two.landing_position)
         np.testing.assert_array_equal(one.flight_time, two.flight_time)
+
+
+def test_a_droplet_gets_the_same_bits_however_a_call_is_cut(assignment):
+    """Threads, block sizes and the pixel sum's padding change nothing of a droplet: 203
+    droplets on 1, 2, 3 and 5 threads (blocks of 104, 104, 72 and 48 droplets, each
+    padded differently as droplets land) and five of them alone (one point, padded to 8)."""
+    for scheme, precision in (("seed", "single"), ("seed", "double"), ("dopri5", "double")):
+        sc = assignment.with_overrides({"numerics.scheme": scheme,
+                                        "numerics.field_precision": precision})
+        model = pack(sc, thermal=False)
+        times, initial = initial_states(sc)
+        initial, limits = initial[::14][:203], (sc.end_time() - times)[::14][:203]
+        settings = settings_for(sc.numerics)
+        drops = Droplets(initial, limits, np.zeros(initial.shape[0], np.int64))
+        one = integrate(model, SCHEMES[scheme], drops, settings, threads=1)
+        for threads in (2, 3, 5):
+            other = integrate(model, SCHEMES[scheme], drops, settings, threads=threads)
+            np.testing.assert_array_equal(other.final, one.final)
+            np.testing.assert_array_equal(other.steps, one.steps)
+        for i in (0, 57, 101, 150, 202):
+            alone = integrate(model, SCHEMES[scheme], Droplets(initial[i:i + 1], limits[i:i + 1],
+                                                               np.zeros(1, np.int64)), settings)
+            np.testing.assert_array_equal(alone.final[0], one.final[i])
+
+
+def test_calls_are_cut_into_blocks_for_every_thread():
+    """Blocks are multiples of the vector width, at most BLOCK droplets, and a call of at
+    least 64 droplets a thread gives every thread a block, with no more blocks than the
+    fewest of BLOCK droplets that share out evenly."""
+    for threads in (1, 2, 3, 4):
+        for count in range(1, 3000, 7):
+            size = block_size(count, threads)
+            blocks = math.ceil(count / size)
+            assert size % LANES == 0 and 0 < size <= BLOCK
+            assert blocks <= threads * math.ceil(count / (threads * BLOCK))
+            if count >= 64 * threads:
+                assert blocks >= threads, (count, threads, size)
 
 
 def test_droplets_of_many_designs_in_one_call_equal_one_design_at_a_time(small):

@@ -230,7 +230,7 @@ class FullModelProblem(Problem):
             live = np.flatnonzero(alive)
             if live.size == 0:
                 break
-            droplets = Droplets(initial[live][:, index].reshape(-1, 7),
+            droplets = Droplets(initial[live[:, None], index[None, :]].reshape(-1, 7),
                                 np.tile(self.time_limit[index], live.size),
                                 np.repeat(live, index.size))
             out = integrate(model, self.scheme, droplets, self.settings, self.threads)

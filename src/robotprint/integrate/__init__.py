@@ -23,9 +23,9 @@ from robotprint.parallel import run_in_threads
 from robotprint.physics.coulomb import field_kind
 from robotprint.physics.model import Model
 
-__all__ = ["BLOCK", "SCHEMES", "Droplets", "Outcome", "Scheme", "Settings", "Tableau",
-           "bed_coolable", "bed_temperatures", "derivatives", "get_scheme", "integrate",
-           "register_scheme", "settings_for"]
+__all__ = ["BLOCK", "LANES", "SCHEMES", "Droplets", "Outcome", "Scheme", "Settings", "Tableau",
+           "bed_coolable", "bed_temperatures", "block_size", "derivatives", "get_scheme",
+           "integrate", "register_scheme", "settings_for"]
 
 #: Droplets stepped together (their stages share one vectorised pixel sum), at most.
 BLOCK = 128
