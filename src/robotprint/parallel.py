@@ -85,27 +85,29 @@ def run_in_threads(task: Callable[[int, int], None], count: int, threads: int | 
         raise
 
 
-#: The thread pools of :func:`run_in_threads`, by size: starting a pool's threads took
-#: about 0.9 ms, a quarter of the integration of a pruning stage's 94 droplets.
-_POOLS: dict[int, ThreadPoolExecutor] = {}
-_POOLS_LOCK = threading.Lock()
+#: The thread pools of :func:`run_in_threads`, by size, kept for each calling thread
+#: (so that callers on several threads, such as a Dask worker's, do not queue behind each
+#: other): starting a pool's threads took about 0.9 ms, a quarter of the integration of a
+#: pruning stage's 94 droplets.
+_LOCAL = threading.local()
 
 
 def _pool(threads: int) -> ThreadPoolExecutor:
-    """The kept pool of ``threads`` threads."""
-    with _POOLS_LOCK:
-        pool = _POOLS.get(threads)
-        if pool is None:
-            pool = _POOLS[threads] = ThreadPoolExecutor(max_workers=threads,
-                                                        thread_name_prefix="robotprint")
-        return pool
+    """The calling thread's kept pool of ``threads`` threads."""
+    pools = getattr(_LOCAL, "pools", None)
+    if pools is None:
+        pools = _LOCAL.pools = {}
+    pool = pools.get(threads)
+    if pool is None:
+        pool = pools[threads] = ThreadPoolExecutor(max_workers=threads,
+                                                   thread_name_prefix="robotprint")
+    return pool
 
 
 def _forget_pools() -> None:
     """In a forked child: the parent's pool threads do not exist there."""
-    global _POOLS_LOCK
-    _POOLS.clear()
-    _POOLS_LOCK = threading.Lock()
+    global _LOCAL
+    _LOCAL = threading.local()
 
 
 os.register_at_fork(after_in_child=_forget_pools)
