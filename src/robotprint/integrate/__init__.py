@@ -20,7 +20,7 @@ from robotprint.integrate.containers import Droplets, Outcome, Settings
 from robotprint.integrate.driver import BED_STEP
 from robotprint.integrate.schemes import SCHEMES, Scheme, Tableau, get_scheme, register_scheme
 from robotprint.parallel import run_in_threads
-from robotprint.physics.coulomb import field_kind
+from robotprint.physics.coulomb import LANES, field_kind
 from robotprint.physics.model import Model
 
 __all__ = ["BLOCK", "LANES", "SCHEMES", "Droplets", "Outcome", "Scheme", "Settings", "Tableau",
@@ -30,18 +30,15 @@ __all__ = ["BLOCK", "LANES", "SCHEMES", "Droplets", "Outcome", "Scheme", "Settin
 #: Droplets stepped together (their stages share one vectorised pixel sum), at most.
 BLOCK = 128
 
-#: Blocks are a multiple of this many droplets: the pixel sum's vector loop leaves the
-#: rest of a block to scalar code (blocks of 126 rather than 128 droplets cost 15 %).
-LANES = 8
-
 
 def block_size(count: int, threads: int | None = None) -> int:
     """Droplets stepped together in a call of ``count`` droplets on ``threads`` threads.
 
     At most :data:`BLOCK`, in a number of blocks that is a multiple of the threads, as
     equal as can be: a call of a few hundred droplets (a pruning stage) cut into blocks of
-    128 left a thread idle for part of it. Results do not depend on it: droplets are
-    stepped independently.
+    128 left a thread idle for part of it. Each is a multiple of the pixel sum's vector
+    width, :data:`robotprint.physics.coulomb.LANES` (blocks of 126 droplets cost 15 % more
+    than blocks of 128). Results do not depend on it: droplets are stepped independently.
     """
     workers = max(1, threads or os.cpu_count() or 1)
     blocks = workers * math.ceil(count / (workers * BLOCK))
