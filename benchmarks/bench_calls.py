@@ -21,6 +21,8 @@ import statistics
 import subprocess
 import sys
 
+from bench_versions import paired_rounds  # the same alternation
+
 SIZES = (1, 2, 4, 12, 32)  # designs of 94 droplets
 
 CHILD = """
@@ -77,27 +79,15 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--repeat", type=int, default=15)
     args = parser.parse_args()
-    names = ("this", "baseline")
-    best: dict[str, dict[int, list[float]]] = {n: {s: [] for s in SIZES} for n in names}
-    pairs: dict[int, list[float]] = {s: [] for s in SIZES}
+    sources = {"this": None, "baseline": args.baseline}
     steps: dict[int, int] = {}
-    for _ in range(args.rounds):
-        children = {"this": start(None), "baseline": start(args.baseline)}
-        try:
-            for size in SIZES:
-                times: dict[str, list[float]] = {n: [] for n in names}
-                for repeat in range(args.repeat):
-                    for name in names if repeat % 2 == 0 else names[::-1]:
-                        wall, steps[size] = ask(children[name], size)
-                        times[name].append(wall)
-                for name in names:
-                    best[name][size].append(min(times[name]))
-                pairs[size] += [a / b for a, b in zip(times["this"], times["baseline"],
-                                                      strict=True)]
-        finally:
-            for child in children.values():
-                child.stdin.close()
-                child.wait()
+
+    def wall(child: subprocess.Popen, size: int) -> float:
+        seconds, steps[size] = ask(child, size)
+        return seconds
+
+    best, pairs = paired_rounds(lambda name: start(sources[name]), wall, SIZES, args.rounds,
+                                args.repeat)
     print(f"assignment-wide, seed scheme, {os.cpu_count()} threads, wall time: median over "
           f"{args.rounds} rounds of the least of {args.repeat} calls, the versions in turn")
     print("droplets | this | baseline | this / baseline | paired median (quartiles) | "

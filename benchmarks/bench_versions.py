@@ -24,6 +24,8 @@ import os
 import statistics
 import subprocess
 import sys
+from collections.abc import Callable, Sequence
+from typing import Any
 
 SCHEMES = ("seed", "dopri5")
 
@@ -62,6 +64,39 @@ def ask(child: subprocess.Popen, scheme: str) -> float:
     return float(child.stdout.readline())
 
 
+def paired_rounds(start_child: Callable[[str], subprocess.Popen],
+                  ask_child: Callable[[subprocess.Popen, Any], float], keys: Sequence[Any],
+                  rounds: int, repeat: int) -> tuple[dict, dict]:
+    """Time ``ask_child`` on the two versions in turn, for every key.
+
+    Each round starts one interpreter a version (``start_child("this")``,
+    ``start_child("baseline")``) and asks each ``repeat`` times a key, the two in turn,
+    which goes first alternating so that an order effect cancels. Returns ``least``
+    ({version: {key: [the least time of each round]}}) and ``pairs`` ({key: [this /
+    baseline of each pair of calls]}).
+    """
+    names = ("this", "baseline")
+    least: dict[str, dict[Any, list[float]]] = {n: {k: [] for k in keys} for n in names}
+    pairs: dict[Any, list[float]] = {k: [] for k in keys}
+    for _ in range(rounds):
+        children = {name: start_child(name) for name in names}
+        try:
+            for key in keys:
+                times: dict[str, list[float]] = {n: [] for n in names}
+                for index in range(repeat):
+                    for name in names if index % 2 == 0 else names[::-1]:
+                        times[name].append(ask_child(children[name], key))
+                for name in names:
+                    least[name][key].append(min(times[name]))
+                pairs[key] += [a / b for a, b in zip(times["this"], times["baseline"],
+                                                     strict=True)]
+        finally:
+            for child in children.values():
+                child.stdin.close()
+                child.wait()
+    return least, pairs
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", metavar="SRC", required=True,
@@ -73,26 +108,9 @@ def main() -> None:
                         help="switch the pixel field off (simulate(field=False))")
     args = parser.parse_args()
     names = ("this", "baseline")
-    figures: dict[str, dict[str, list[float]]] = {n: {s: [] for s in SCHEMES} for n in names}
-    pairs: dict[str, list[float]] = {s: [] for s in SCHEMES}
-    for _ in range(args.rounds):
-        children = {"this": start(None, not args.no_field),
-                    "baseline": start(args.baseline, not args.no_field)}
-        try:
-            for scheme in SCHEMES:
-                times: dict[str, list[float]] = {n: [] for n in names}
-                for repeat in range(args.repeat):
-                    # which goes first alternates, so that an order effect cancels
-                    for name in names if repeat % 2 == 0 else names[::-1]:
-                        times[name].append(ask(children[name], scheme))
-                for name in names:
-                    figures[name][scheme].append(min(times[name]))
-                pairs[scheme] += [a / b for a, b in zip(times["this"], times["baseline"],
-                                                        strict=True)]
-        finally:
-            for child in children.values():
-                child.stdin.close()
-                child.wait()
+    sources = {"this": None, "baseline": args.baseline}
+    figures, pairs = paired_rounds(lambda name: start(sources[name], not args.no_field), ask,
+                                   SCHEMES, args.rounds, args.repeat)
     which = "assignment preset" + (", field off" if args.no_field else "")
     print(f"{which}, 1 thread, CPU s: median over {args.rounds} rounds of the "
           f"least of {args.repeat} calls, the versions called in turn")
