@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import multiprocessing
 
 import numpy as np
 import pytest
@@ -141,8 +142,6 @@ def _integrate_in_child(queue) -> None:
 def test_threads_work_in_a_forked_child():
     """The kept thread pools are not inherited by a forked process (its threads would not
     exist there, and a call would wait for them for ever)."""
-    import multiprocessing
-
     sc = rp.load_scenario("example", ["numerics.scheme = 'seed'"])
     here = rp.simulate(sc, threads=2).landing_position  # the parent's pool now exists
     context = multiprocessing.get_context("fork")

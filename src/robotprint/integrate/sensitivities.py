@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from robotprint.errors import InputError
-from robotprint.integrate import BLOCK
+from robotprint.integrate import block_size
 from robotprint.integrate.compose import kernels
 from robotprint.integrate.containers import Droplets, Outcome, Settings
 from robotprint.integrate.schemes import Scheme
@@ -170,10 +170,12 @@ def integrate_tangents(model: Model, scheme: Scheme, droplets: Droplets,
     tableau = scheme.tableau
     plain = settings._replace(record_interval=0.0)
 
+    block = block_size(count, threads)
+
     def task(first: int, last: int) -> None:
-        compiled.run_tangent_blocks(first, last, BLOCK, droplets, dinitial, model.arrays,
+        compiled.run_tangent_blocks(first, last, block, droplets, dinitial, model.arrays,
                                     tangents, tableau, plain, out, dout)
 
     plain.cancel[0] = 0
-    run_in_threads(task, math.ceil(count / BLOCK), threads, plain.cancel)
+    run_in_threads(task, math.ceil(count / block), threads, plain.cancel)
     return out, dout
