@@ -1,0 +1,117 @@
+"""Where a `seed` step of the full model spends its time, per droplet-step.
+
+The wide-bounds design (`assignment-wide`: the assignment's 3000 droplets, 100 pixels,
+`seed` scheme, single-precision field, heat terms off as in the GA's evaluations) is
+integrated whole, on one thread, and its laws are timed alone, each in a compiled loop
+over the states the run visits (every 10th step of every droplet):
+
+- the pixel sum (:func:`robotprint.physics.coulomb.field_at_many` in float32, over
+  blocks of 128 points as the driver calls it);
+- Chow's drag (:func:`robotprint.physics.drag.chow`: Re, the band, a ``pow`` where
+  1 <= Re <= 400);
+
+what the whole step costs beyond the two is the driver (stage inputs, the Euler update,
+the checks and bookkeeping, gravity). Last, the whole model on every core, for the
+threads' speed-up. The cases run in turn, round after round, in one process; each figure
+is the least of all its calls.
+
+Run: python benchmarks/bench_step.py [--rounds 5] [--repeat 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from numba import njit
+
+from robotprint.design.space import load_design
+from robotprint.integrate import Droplets, get_scheme, integrate, settings_for
+from robotprint.physics.coulomb import field_at_many
+from robotprint.physics.drag import chow, pack_chow
+from robotprint.physics.kinematics import release_states
+from robotprint.physics.materials import droplet_properties
+from robotprint.physics.model import pack
+
+BLOCK = 128
+
+
+@njit(cache=True)
+def field_blocks(x, y, z, pixels, softening2, ex, ey, ez):
+    """The pixel sum at every point, BLOCK points a call; returns a checksum."""
+    total = np.float32(0.0)
+    for lo in range(0, x.shape[0] - BLOCK + 1, BLOCK):
+        field_at_many(x[lo:lo + BLOCK], y[lo:lo + BLOCK], z[lo:lo + BLOCK], BLOCK, pixels,
+                      softening2, ex, ey, ez)
+        total += ex[0] + ey[BLOCK - 1] + ez[BLOCK // 2]
+    return total
+
+
+@njit(cache=True)
+def drag_all(states, p):
+    """Chow's drag at every state; returns a checksum."""
+    total = 0.0
+    for i in range(states.shape[0]):
+        s = states[i]
+        ax, ay, az = chow(s[0], s[1], s[2], s[3], s[4], s[5], p)
+        total += ax + ay + az
+    return total
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    scenario = load_design("assignment-wide").scenario
+    model = pack(scenario, thermal=False)
+    times = scenario.release_times()
+    initial = release_states(scenario.arm, times, scenario.extrusion.velocity,
+                             scenario.droplet.initial_temperature)
+    drops = Droplets(initial, scenario.end_time() - times, np.zeros(times.size, np.int64))
+    settings, scheme = settings_for(scenario.numerics), get_scheme(scenario.numerics.scheme)
+    steps = int(integrate(model, scheme, drops, settings).steps.sum())
+    recorded = integrate(model, scheme, drops,
+                         settings_for(scenario.numerics, 10 * scenario.numerics.dt))
+    states = np.concatenate([recorded.samples[i, :n]
+                             for i, n in enumerate(recorded.sample_count)])
+    points = states.shape[0] // BLOCK * BLOCK
+    x, y, z = (np.ascontiguousarray(states[:points, j], dtype=np.float32) for j in range(3))
+    pixels32 = model.arrays.pixels_single
+    softening2 = np.float32(model.arrays.softening2)
+    e = [np.empty(BLOCK, np.float32) for _ in range(3)]
+    p = tuple(pack_chow(scenario, droplet_properties(scenario.droplet, scenario.material)))
+    cases = {
+        "whole step, 1 thread": (lambda: integrate(model, scheme, drops, settings, threads=1),
+                                 steps),
+        "pixel sum (100 pixels, float32)": (
+            lambda: field_blocks(x, y, z, pixels32, softening2, *e), points),
+        "Chow's drag": (lambda: drag_all(states, p), states.shape[0]),
+        "whole step, every core": (lambda: integrate(model, scheme, drops, settings), steps),
+    }
+    for call, _ in cases.values():
+        call()  # compiles
+    best = dict.fromkeys(cases, np.inf)
+    for _ in range(args.rounds):
+        for name, (call, _) in cases.items():
+            for _ in range(args.repeat):
+                start = time.perf_counter()
+                call()
+                best[name] = min(best[name], time.perf_counter() - start)
+    ns = {name: 1e9 * best[name] / count for name, (_, count) in cases.items()}
+    whole = ns["whole step, 1 thread"]
+    print(f"assignment-wide, seed scheme, {os.cpu_count()} cores: wall ns per droplet-step "
+          f"(laws: per state, over {states.shape[0]} visited states), least of "
+          f"{args.rounds * args.repeat} calls")
+    print("part | ns per droplet-step | share of the whole step on 1 thread")
+    for name in cases:
+        print(f"{name} | {ns[name]:.1f} | {ns[name] / whole:.3f}")
+    rest = whole - ns["pixel sum (100 pixels, float32)"] - ns["Chow's drag"]
+    print(f"the driver and the rest | {rest:.1f} | {rest / whole:.3f}")
+    print(f"every core runs {whole / ns['whole step, every core']:.2f} x one thread")
+
+
+if __name__ == "__main__":
+    main()
