@@ -63,15 +63,6 @@ def distinct(designs: np.ndarray, costs: np.ndarray, count: int, width: np.ndarr
 
 
 @njit(cache=True, error_model="numpy")
-def _sum_of_squares(r: np.ndarray) -> float:
-    """sum(r^2) of r (m,), in index order."""
-    total = 0.0
-    for i in range(r.shape[0]):
-        total += r[i] * r[i]
-    return total
-
-
-@njit(cache=True, error_model="numpy")
 def _sum_of_products(x: np.ndarray, y: np.ndarray) -> float:
     """sum(x y) of x, y (n,), in index order."""
     total = 0.0
@@ -187,7 +178,7 @@ def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
     """
     u = np.clip(np.asarray(u0, dtype=float), 0.0, 1.0)
     r = residuals(u)
-    best = _sum_of_squares(r)
+    best = _sum_of_products(r, r)
     evaluations = 1
     damping = 1e-6
     growth = 2.0
@@ -221,7 +212,7 @@ def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
                 break
             r_trial = residuals(trial)
             evaluations += 1
-            value = _sum_of_squares(r_trial)
+            value = _sum_of_products(r_trial, r_trial)
             # the Gauss-Newton model's fall: -(2 g.s + s.A.s)
             predicted = -(2.0 * _sum_of_products(g, step)
                           + _sum_of_products(step, _matrix_vector(a, step)))

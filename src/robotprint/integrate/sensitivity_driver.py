@@ -12,10 +12,10 @@ the discrete scheme):
   Jacobian of the composed right-hand side in the state (each column by one complex-step
   evaluation of the same compiled laws, :func:`_law_jacobians`), the field's own
   derivative in the position enters through ``F_E dE/dr`` (complex steps of
-  :func:`~robotprint.physics.coulomb.point_charge`, pixel by pixel), and a direction acts
-  through the pixel charges (the field is linear in them: a charge's derivative is its
-  pixel's own field, ``point_charge`` with a unit charge), the field factor, or the
-  laws' packed parameters (complex steps in the parameter table);
+  :func:`~robotprint.physics.electrostatics.point_charge`, pixel by pixel), and a
+  direction acts through the pixel charges (the field is linear in them: a charge's
+  derivative is its pixel's own field, ``point_charge`` with a unit charge), the field
+  factor, or the laws' packed parameters (complex steps in the parameter table);
 - the step sizes are differentiated too (the error estimate's derivative through the
   controller ``h' = h min(5, max(0.2, 0.9 e^-1/5))``), so the derivative is that of the
   function the forward driver computes, not of an idealised one;
@@ -48,7 +48,7 @@ from robotprint.integrate.driver import (
 )
 from robotprint.integrate.standins import bed_rates, flight_rates  # noqa: F401
 from robotprint.integrate.status import FAILED, LANDED, LEFT_DOMAIN, RELEASED_BELOW_BED
-from robotprint.physics.coulomb import point_charge
+from robotprint.physics.electrostatics import point_charge
 
 #: Imaginary step of the complex-step derivatives (relative to the perturbed value, or
 #: absolute for a state component or a zero): far below any scale of the laws, so the

@@ -7,12 +7,13 @@ pixels. The softening length ``a`` (``bed.softening_length``, default 1 um) keep
 field finite on a pixel; it changes the field at distance d by a factor
 (1 + a^2/d^2)^(-3/2), below 2e-6 for d > 1 mm.
 
-The law of one pixel is :func:`point_charge`; :func:`field_at` sums it over the pixels
-at one point and :func:`field_at_many` at many points at once (the loop over points is
-the inner one, so it vectorises). Both sum each point's contributions in pixel order, so
-they give the same bits. The field is linear in the charges: the pixel array holds each
-charge relative to the bed's charge scale (:func:`charge_scale`), and the driver
-multiplies the sum by the droplet's charge over mass times that scale.
+The law of one pixel is :func:`robotprint.physics.electrostatics.point_charge`;
+:func:`field_at` sums it over the pixels at one point and :func:`field_at_many` at many
+points at once (the loop over points is the inner one, so it vectorises). Both sum each
+point's contributions in pixel order, so they give the same bits. The field is linear in
+the charges: the pixel array holds each charge relative to the bed's charge scale
+(:func:`charge_scale`), and the driver multiplies the sum by the droplet's charge over
+mass times that scale.
 """
 
 from __future__ import annotations
@@ -23,26 +24,23 @@ import numpy as np
 from numba import njit
 
 from robotprint.jit import compiled_inline, compiled_only
+from robotprint.physics.electrostatics import EPSILON_0, point_charge
+from robotprint.physics.fastfield import (
+    SCRATCH,
+    FieldTree,
+    auto_fast,
+    build,
+    domain,
+    empty_tree,
+    finest_box,
+    tree_field,
+)
 from robotprint.physics.registry import register_field, register_slot
-
-#: Electric permittivity used by the course module, F/m.
-EPSILON_0 = 8.854e-12
 
 #: :func:`field_at_many` pads its points to a multiple of this (eight float32 lanes of
 #: AVX2): the vector loop leaves the rest to scalar square roots and divisions, which on a
 #: block whose droplets have begun to land cost more than the padding.
 LANES = 8
-
-
-@njit(error_model="numpy", inline="always")
-def point_charge(dx, dy, dz, q, softening2):
-    """Field at offset (dx, dy, dz) m of a point charge with ``q = q_p / (4 pi eps)`` (V m).
-
-    ``softening2`` is a^2 (m^2). Returns (ex, ey, ez), V/m.
-    """
-    r2 = dx * dx + dy * dy + dz * dz + softening2
-    s = q / (r2 * np.sqrt(r2))
-    return s * dx, s * dy, s * dz
 
 
 @njit(cache=True, error_model="numpy")
@@ -123,18 +121,6 @@ def field_at_many(x, y, z, count, pixels, softening2, ex, ey, ez):
             ex[i] += fx
             ey[i] += fy
             ez[i] += fz
-
-
-from robotprint.physics.fastfield import (  # noqa: E402 (it uses point_charge)
-    SCRATCH,
-    FieldTree,
-    auto_fast,
-    build,
-    domain,
-    empty_tree,
-    finest_box,
-    tree_field,
-)
 
 
 @compiled_only

@@ -10,7 +10,7 @@
 - Each leaf holds the field of all its **far** pixels as a polynomial of total degree
   ``numerics.field_degree`` in Chebyshev polynomials of the leaf's local coordinates
   (3 components, (d + 1)(d + 2)(d + 3)/6 coefficients each), and the list of its near
-  pixels, summed directly (:func:`robotprint.physics.coulomb.point_charge`) at each
+  pixels, summed directly (:func:`robotprint.physics.electrostatics.point_charge`) at each
   point. Away from the bed a leaf has no near pixels; at the bottom a leaf of the pixel
   spacing has at most 7 x 7 of them.
 - Far pixels are at least 3 w from the leaf, so their field is analytic well beyond it
@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit, prange
 
 from robotprint import atomic
-from robotprint.physics.coulomb import point_charge
+from robotprint.physics.electrostatics import point_charge
 
 #: A pixel is near a cube of side w closer than SEPARATION w (largest axis distance).
 SEPARATION = 3.0

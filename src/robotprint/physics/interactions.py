@@ -41,7 +41,7 @@ import math
 import numpy as np
 from numba import njit
 
-from robotprint.physics.coulomb import EPSILON_0
+from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.physics.registry import register_slot, register_system
 
 #: Targets per chunk of the direct sum (their accumulators stay in the first-level cache).
