@@ -1,17 +1,21 @@
 """Where a `seed` step of the full model spends its time, per droplet-step.
 
-The wide-bounds design (`assignment-wide`: the assignment's 3000 droplets, 100 pixels,
-`seed` scheme, single-precision field, heat terms off as in the GA's evaluations) is
-integrated whole, on one thread, and its laws are timed alone, each in a compiled loop
-over the states the run visits (every 10th step of every droplet):
+The wide-bounds design's central run (`assignment-wide` at the assignment's own design,
+the middle of its box: 3000 droplets, 100 pixels, `seed` scheme, single-precision field,
+heat terms off as in the GA's evaluations) is integrated whole, on one thread, and two of
+its laws are timed alone, each in a compiled loop over the states the run visits (every
+10th step of every droplet, one droplet's states after another):
 
 - the pixel sum (:func:`robotprint.physics.coulomb.field_at_many` in float32, over
-  blocks of 128 points as the driver calls it);
+  blocks of points as large as the driver's, :func:`robotprint.integrate.block_size`);
 - Chow's drag (:func:`robotprint.physics.drag.chow`: Re, the band, a ``pow`` where
-  1 <= Re <= 400);
+  1 <= Re <= 400). Its cost depends on the design: a state in the ``pow`` band costs
+  several times one in the C_D = 0.5 band, and designs of the box spend from a fifth to
+  nearly three quarters of their states in it;
 
-what the whole step costs beyond the two is the driver (stage inputs, the Euler update,
-the checks and bookkeeping, gravity). Last, the whole model on every core, for the
+what the whole step costs beyond the two is the rest: the driver (stage inputs, the
+Euler update, the checks and bookkeeping), gravity, the field's float32 conversions and
+the laws' parameter reads. Last, the whole model on every core, for the
 threads' speed-up. The cases run in turn, round after round, in one process; each figure
 is the least of all its calls.
 
@@ -28,28 +32,28 @@ import numpy as np
 from numba import njit
 
 from robotprint.design.space import load_design
-from robotprint.integrate import Droplets, get_scheme, integrate, settings_for
+from robotprint.integrate import Droplets, block_size, get_scheme, integrate, settings_for
 from robotprint.physics.coulomb import field_at_many
 from robotprint.physics.drag import chow, pack_chow
 from robotprint.physics.kinematics import release_states
 from robotprint.physics.materials import droplet_properties
 from robotprint.physics.model import pack
 
-BLOCK = 128
 
-
-@njit(cache=True)
-def field_blocks(x, y, z, pixels, softening2, ex, ey, ez):
-    """The pixel sum at every point, BLOCK points a call; returns a checksum."""
+# Not cached on disk: Numba would not notice a change of the package's laws they call.
+@njit
+def field_blocks(x, y, z, block, pixels, softening2, ex, ey, ez):
+    """The pixel sum at the points, ``block`` a call (their count a multiple of it);
+    returns a checksum."""
     total = np.float32(0.0)
-    for lo in range(0, x.shape[0] - BLOCK + 1, BLOCK):
-        field_at_many(x[lo:lo + BLOCK], y[lo:lo + BLOCK], z[lo:lo + BLOCK], BLOCK, pixels,
+    for lo in range(0, x.shape[0], block):
+        field_at_many(x[lo:lo + block], y[lo:lo + block], z[lo:lo + block], block, pixels,
                       softening2, ex, ey, ez)
-        total += ex[0] + ey[BLOCK - 1] + ez[BLOCK // 2]
+        total += ex[0] + ey[block - 1] + ez[block // 2]
     return total
 
 
-@njit(cache=True)
+@njit
 def drag_all(states, p):
     """Chow's drag at every state; returns a checksum."""
     total = 0.0
@@ -72,23 +76,26 @@ def main() -> None:
                              scenario.droplet.initial_temperature)
     drops = Droplets(initial, scenario.end_time() - times, np.zeros(times.size, np.int64))
     settings, scheme = settings_for(scenario.numerics), get_scheme(scenario.numerics.scheme)
-    steps = int(integrate(model, scheme, drops, settings).steps.sum())
+    whole = integrate(model, scheme, drops, settings)
+    steps = int(whole.steps.sum())
+    per_step = int(whole.evaluations.sum()) / steps  # field and drag calls a step: 1
     recorded = integrate(model, scheme, drops,
                          settings_for(scenario.numerics, 10 * scenario.numerics.dt))
     states = np.concatenate([recorded.samples[i, :n]
                              for i, n in enumerate(recorded.sample_count)])
-    points = states.shape[0] // BLOCK * BLOCK
+    block = block_size(times.size, 1)
+    points = states.shape[0] // block * block
     x, y, z = (np.ascontiguousarray(states[:points, j], dtype=np.float32) for j in range(3))
     pixels32 = model.arrays.pixels_single
     softening2 = np.float32(model.arrays.softening2)
-    e = [np.empty(BLOCK, np.float32) for _ in range(3)]
+    e = [np.empty(block, np.float32) for _ in range(3)]
     p = tuple(pack_chow(scenario, droplet_properties(scenario.droplet, scenario.material)))
     cases = {
         "whole step, 1 thread": (lambda: integrate(model, scheme, drops, settings, threads=1),
                                  steps),
         "pixel sum (100 pixels, float32)": (
-            lambda: field_blocks(x, y, z, pixels32, softening2, *e), points),
-        "Chow's drag": (lambda: drag_all(states, p), states.shape[0]),
+            lambda: field_blocks(x, y, z, block, pixels32, softening2, *e), points / per_step),
+        "Chow's drag": (lambda: drag_all(states, p), states.shape[0] / per_step),
         "whole step, every core": (lambda: integrate(model, scheme, drops, settings), steps),
     }
     for call, _ in cases.values():

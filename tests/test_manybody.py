@@ -26,7 +26,7 @@ from robotprint.physics.contact import (
     hertz_restitution_of,
     restitution_of,
 )
-from robotprint.physics.coulomb import EPSILON_0
+from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.physics.interactions import fmm_available, pair_field
 
 QUIET = {"physics.electric": "off", "physics.drag": "off", "physics.convection": "off",

@@ -101,7 +101,7 @@ MUTANTS: list[Mutant] = [
        "g pointing up (the assignment's sign, E4)",
        ("    return scenario.fields.gravity",
         "    return [-g for g in scenario.fields.gravity]", 1)),
-    _m("coulomb-inverse-r", "physics/coulomb.py",
+    _m("coulomb-inverse-r", "physics/electrostatics.py",
        "pixel field q_p (r - r_p) / (4 pi eps r^2): falls off as 1/r (the assignment's form, E5)",
        ("s = q / (r2 * np.sqrt(r2))", "s = q / r2", 1)),
     _m("coulomb-no-4pi", "physics/coulomb.py",

@@ -35,7 +35,8 @@ from robotprint.design.problem import FullModelProblem
 from robotprint.errors import InputError
 from robotprint.integrate import Droplets
 from robotprint.integrate.sensitivities import Tangents, check_scheme, integrate_tangents
-from robotprint.physics.coulomb import EPSILON_0, empty_tree
+from robotprint.physics.coulomb import empty_tree
+from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.physics.kinematics import tip_offset, tip_velocity
 from robotprint.physics.model import Model, ModelArrays, pack
 from robotprint.scenario import Scenario

@@ -46,7 +46,8 @@ from robotprint.integrate.containers import Outcome
 from robotprint.integrate.schemes import get_scheme
 from robotprint.integrate.status import FAILED, LANDED, LEFT_DOMAIN, NOT_LANDED, RELEASED_BELOW_BED
 from robotprint.physics.contact import pack_contact
-from robotprint.physics.coulomb import EPSILON_0, field_kind
+from robotprint.physics.coulomb import field_kind
+from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.physics.interactions import choose_method, fmm_field
 from robotprint.physics.materials import droplet_properties
 from robotprint.physics.model import Model, pack

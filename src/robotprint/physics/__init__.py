@@ -9,6 +9,9 @@
   pixels), :mod:`~robotprint.physics.drag`, :mod:`~robotprint.physics.lorentz`,
   :mod:`~robotprint.physics.magnetic`, :mod:`~robotprint.physics.external_field`,
   :mod:`~robotprint.physics.thermal`;
+- :mod:`~robotprint.physics.electrostatics`: the field of one point charge, which the
+  bed's direct sum, the fast solver's tables (:mod:`~robotprint.physics.fastfield`) and
+  the tangent integration share;
 - :mod:`~robotprint.physics.registry`: the slots and their options;
 - :mod:`~robotprint.physics.model`: a scenario's choices and parameters packed for the
   compiled kernels.
