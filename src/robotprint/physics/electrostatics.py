@@ -1,4 +1,4 @@
-"""The field of one point charge: the law every Coulomb sum in the package is made of.
+"""The field of one softened point charge: the law of a pixel of the bed.
 
     E(r) = q (r - r_p) / (4 pi eps (|r - r_p|^2 + a^2)^(3/2))
 
@@ -6,7 +6,9 @@ with a softening length ``a`` that keeps it finite at the charge. The bed's pixe
 it directly (:mod:`robotprint.physics.coulomb`) or near each point of the fast solver's
 tables (:mod:`robotprint.physics.fastfield`), and the tangent integration differentiates
 it (:mod:`robotprint.integrate.sensitivity_driver`). It lives apart from those so that
-each of them imports it, rather than the solvers importing each other.
+each of them imports it, rather than the solvers importing each other. (The droplets'
+fields on each other, :mod:`robotprint.physics.interactions`, are cut off at the
+droplet's radius instead, a law of their own.)
 """
 
 from __future__ import annotations
