@@ -472,3 +472,47 @@ def test_ctrl_c_at_the_terminal_stops_the_worker_processes_too(tmp_path, course_
             break
         time.sleep(0.1)
     assert left == []
+
+
+def test_a_folder_written_from_python_resumes_on_the_command_line_and_back(tmp_path,
+                                                                          course_npz):
+    import robotprint as rp
+
+    out = tmp_path / "o"
+    short = {"generations": 2, "tolerance": 0.0}
+    first = rp.optimize("part2", course_npz, seed=3, out=out, ga=short, refine_best=False)
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["status"] == "complete" and manifest["identity"]
+    assert "robotprint.optimize('part2', seed=3" in manifest["command"]
+    assert set(manifest["files"]) == {p.name for p in out.iterdir()} - {"manifest.json"}
+    assert not (out / ".robotprint.lock").exists()
+    proc = run("optimize", "part2", "--target", str(course_npz), "--out", str(out),
+               "--seed", "3", "--generations", "4", "--tol", "0", "--no-refine", "--resume")
+    assert proc.returncode == 0, proc.stderr
+    assert "generation 2 of 4 done" in proc.stdout
+    assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+    history = np.genfromtxt(out / "history.csv", delimiter=",", names=True)
+    assert history["generation"].max() == 4
+    # and back: Python continues the command line's run, as it continued Python's
+    again = rp.optimize("part2", course_npz, seed=3, out=out, resume=True,
+                        ga={"generations": 5, "tolerance": 0.0}, refine_best=False)
+    assert again.cost <= first.cost
+    assert np.genfromtxt(out / "history.csv", delimiter=",", names=True)[
+        "generation"].max() == 5
+    # the command line's rules, in Python's words
+    with pytest.raises(rp.InputError,
+                       match=r"^out: .* holds the files of an earlier run.*give force=True"):
+        rp.optimize("part2", course_npz, seed=3, out=out, ga=short, refine_best=False)
+    with pytest.raises(rp.InputError,
+                       match=r"^resume: .* holds another run.*resume=True continues"):
+        rp.optimize("part2", course_npz, seed=4, out=out, resume=True, ga=short,
+                    refine_best=False)
+    rp.optimize("part2", course_npz, seed=4, out=out, force=True, optimizer="cma",
+                ga=short, refine_best=False)
+    assert not (out / "checkpoint.json").exists()  # the GA's files went with --force
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious\n")
+    with pytest.raises(rp.InputError, match="no manifest.json"):
+        rp.optimize("part2", course_npz, out=mine, force=True, ga=short, refine_best=False)
+    assert [p.name for p in mine.iterdir()] == ["thesis.tex"]

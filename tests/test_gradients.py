@@ -271,6 +271,9 @@ def test_an_interrupted_gradient_run_resumes_to_the_same_best(tmp_path, monkeypa
         rp.optimize(design, target, optimizer="gradient", seed=5, out=out)
     held = json.loads((out / "checkpoint.json").read_text())
     assert held["kind"] == "gradient" and len(held["done"]) == 1
+    # the folder says the run was interrupted, and no lock keeps the next one out
+    assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
+    assert not (out / ".robotprint.lock").exists()
     monkeypatch.setattr(gradient_module, "_one_start", original)
     resumed = rp.optimize(design, target, optimizer="gradient", seed=5, out=out, resume=True)
     assert resumed.cost == whole.cost
@@ -280,8 +283,8 @@ def test_an_interrupted_gradient_run_resumes_to_the_same_best(tmp_path, monkeypa
     b = np.genfromtxt(tmp_path / "whole" / "history.csv", delimiter=",", names=True)
     for column in ("evaluation", "start", "pi", "best", "objective"):
         np.testing.assert_array_equal(a[column], b[column])
-    # another seed's checkpoint is refused
-    with pytest.raises(rp.InputError, match="another design"):
+    # another seed's run is refused
+    with pytest.raises(rp.InputError, match="holds another run"):
         rp.optimize(design, target, optimizer="gradient", seed=6, out=out, resume=True)
 
 

@@ -71,7 +71,7 @@ def test_a_lost_worker_is_retried(case, executor, monkeypatch, tmp_path):
     _, best, _ = _run(case, f"lost-{executor}", executor, 2)
     assert flag.is_file()  # a worker really died
     monkeypatch.delenv(KILL_ONCE)
-    _, reference, _ = _run(case, "reference", "serial")
+    _, reference, _ = _run(case, f"reference-{executor}", "serial")
     assert best == reference
 
 

@@ -448,7 +448,7 @@ def optimize(
     def task() -> Any:
         from robotprint.design.optimize import optimize as run
 
-        return run(loaded, points, seed=seed, out=out, resume=resume, optimizer=optimizer,
+        return run(loaded, points, seed=seed, out=folder, resume=resume, optimizer=optimizer,
                    progress=True, executor=executor, workers=workers,
                    scheduler=dask_scheduler, target_meta=meta)
 

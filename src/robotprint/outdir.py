@@ -17,6 +17,11 @@ process id) keeps a second run out; a lock left by a process that no longer exis
 taken over. ``manifest.json`` is written when the run starts (status ``running``) and
 again when it ends (``complete``, ``interrupted`` or ``failed``) with the list of files
 that belong to the run.
+
+:func:`robotprint.optimize` keeps its ``out`` folder by the same rules (``force=True``,
+``resume=True``), so a folder written from Python can be continued from the command line
+and the other way round; its messages name its arguments rather than the flags
+(:data:`API`).
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ import socket
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from robotprint import atomic
 from robotprint.errors import InputError
@@ -37,20 +42,34 @@ from robotprint.errors import InputError
 MANIFEST = "manifest.json"
 LOCK = ".robotprint.lock"
 
+class Words(NamedTuple):
+    """How messages name the folder (``out``), its replacement (``force``) and its
+    continuation (``resume``); ``on`` follows a name to say it is given (``=True``)."""
+
+    out: str
+    force: str
+    resume: str
+    on: str
+
+
+#: The command line's flags and the Python arguments of :func:`robotprint.optimize`.
+CLI = Words("--out", "--force", "--resume", "")
+API = Words("out", "force", "resume", "=True")
+
 
 def command_line() -> str:
     """The command as typed: ``robotprint`` and the arguments, shell-quoted."""
     return shlex.join(["robotprint", *sys.argv[1:]])
 
 
-def check_folder_path(out: Path) -> None:
+def check_folder_path(out: Path, words: Words = CLI) -> None:
     """Refuse an ``--out`` that exists and is not a folder, or lies below a file."""
     if out.exists() and not out.is_dir():
-        raise InputError(f"--out: '{out}' exists and is not a folder")
+        raise InputError(f"{words.out}: '{out}' exists and is not a folder")
     for parent in out.parents:
         if parent.exists() and not parent.is_dir():
-            raise InputError(f"--out: '{out}' is below '{parent}', which is a file, "
-                             "not a folder")
+            raise InputError(f"{words.out}: '{out}' is below '{parent}', which is a "
+                             "file, not a folder")
 
 
 def _entries(folder: Path) -> list[str]:
@@ -66,18 +85,18 @@ def _entries(folder: Path) -> list[str]:
     return sorted(found)
 
 
-def _read_manifest(folder: Path) -> dict[str, Any] | None:
+def _read_manifest(folder: Path, words: Words = CLI) -> dict[str, Any] | None:
     path = folder / MANIFEST
     if not path.exists():
         return None
     try:
         data = json.loads(path.read_bytes().decode("utf-8"))
     except (OSError, ValueError):
-        raise InputError(f"--out: '{path}' is unreadable; remove '{folder}' or choose "
-                         "another folder") from None
+        raise InputError(f"{words.out}: '{path}' is unreadable; remove '{folder}' or "
+                         "choose another folder") from None
     if not isinstance(data, dict) or not isinstance(data.get("files", []), list):
-        raise InputError(f"--out: '{path}' is not a robotprint manifest; choose another "
-                         "folder")
+        raise InputError(f"{words.out}: '{path}' is not a robotprint manifest; choose "
+                         "another folder")
     return data
 
 
@@ -124,15 +143,23 @@ class OutputFolder:
     identity : str, optional
         What makes two runs the same run (for ``optimize``: a hash of the design, the
         target, the seed and the optimizer).
+    command : str, optional
+        What the manifest and the lock record as the run's command (default: the
+        command line, :func:`command_line`).
+    words : Words, optional
+        How messages name ``out``, ``force`` and ``resume``: :data:`CLI` or :data:`API`.
     """
 
     def __init__(self, path: Path, force: bool = False, resume: bool = False,
-                 identity: str | None = None) -> None:
+                 identity: str | None = None, command: str | None = None,
+                 words: Words = CLI) -> None:
+        self.words = words
         if force and resume:
-            raise InputError("--force: give --force (start afresh) or --resume (continue), "
-                             "not both")
+            raise InputError(f"{words.force}: give {words.force}{words.on} (start afresh) "
+                             f"or {words.resume}{words.on} (continue), not both")
         self.path = Path(path)
         self.force, self.resume, self.identity = force, resume, identity
+        self.command = command_line() if command is None else command
         self.created = False
         self.locked = False
         self.started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
@@ -149,32 +176,34 @@ class OutputFolder:
             Not a folder, locked by a live run, or holding files of another run (see
             the module docstring).
         """
-        check_folder_path(self.path)
+        w = self.words
+        check_folder_path(self.path, w)
         if not self.path.exists():
             if self.resume:
-                raise InputError(f"--resume: '{self.path}' does not exist; there is "
-                                 "nothing to continue (run without --resume)")
+                raise InputError(f"{w.resume}: '{self.path}' does not exist; there "
+                                 f"is nothing to continue (run without {w.resume}{w.on})")
             return
         owner = _lock_owner(self.path)
         if owner is not None:
             raise InputError(
-                f"--out: another robotprint run (process {owner.get('pid')}"
+                f"{w.out}: another robotprint run (process {owner.get('pid')}"
                 f"{' on ' + owner['host'] if owner.get('host') else ''}) is writing into "
                 f"'{self.path}'; wait for it to end or choose another folder (remove "
                 f"'{self.path / LOCK}' only if no run is writing there)")
         self._plan()
 
     def _plan(self) -> None:
+        w = self.words
         entries = _entries(self.path)
-        manifest = _read_manifest(self.path)
+        manifest = _read_manifest(self.path, w)
         if manifest is None:
             if entries:
                 if self.resume:
-                    raise InputError(f"--resume: '{self.path}' holds no manifest.json of a "
-                                     "robotprint run, so there is nothing to continue")
+                    raise InputError(f"{w.resume}: '{self.path}' holds no manifest.json of "
+                                     "a robotprint run, so there is nothing to continue")
                 shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
                 raise InputError(
-                    f"--out: '{self.path}' is not empty ({shown}) and holds no "
+                    f"{w.out}: '{self.path}' is not empty ({shown}) and holds no "
                     "manifest.json of a robotprint run; choose a new or empty folder "
                     "(robotprint removes only files a run of its own recorded)")
             return
@@ -182,15 +211,15 @@ class OutputFolder:
                    f"({manifest.get('status', '?')}, {manifest.get('started', '?')})")
         if self.resume:
             if self.identity is None or manifest.get("identity") != self.identity:
-                raise InputError(f"--resume: '{self.path}' holds another run ({earlier}); "
-                                 "--resume continues only the same design, target, seed "
-                                 "and optimizer")
+                raise InputError(f"{w.resume}: '{self.path}' holds another run "
+                                 f"({earlier}); {w.resume}{w.on} continues only the same "
+                                 "design, target, seed and optimizer")
             self.foreign = [e for e in manifest.get("foreign", []) if e in entries]
             return
         if not self.force:
             raise InputError(
-                f"--out: '{self.path}' holds the files of an earlier run: {earlier}; give "
-                "--force to replace them, or choose another folder")
+                f"{w.out}: '{self.path}' holds the files of an earlier run: {earlier}; "
+                f"give {w.force}{w.on} to replace them, or choose another folder")
         foreign = set(manifest.get("foreign", []))
         if manifest.get("status") == "complete":
             listed = {str(f) for f in manifest.get("files", [])} | {MANIFEST}
@@ -222,9 +251,10 @@ class OutputFolder:
             raise
 
     def _lock(self) -> None:
+        w = self.words
         path = self.path / LOCK
         text = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
-                           "command": command_line(), "started": self.started})
+                           "command": self.command, "started": self.started})
         for _ in range(2):
             try:
                 fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
@@ -232,7 +262,7 @@ class OutputFolder:
                 owner = _lock_owner(self.path)
                 if owner is not None:
                     raise InputError(
-                        f"--out: another robotprint run (process {owner.get('pid')}) is "
+                        f"{w.out}: another robotprint run (process {owner.get('pid')}) is "
                         f"writing into '{self.path}'; wait for it to end or choose another "
                         "folder") from None
                 with contextlib.suppress(FileNotFoundError):
@@ -242,7 +272,7 @@ class OutputFolder:
                 handle.write(text)
             self.locked = True
             return
-        raise InputError(f"--out: could not lock '{self.path}' (another run took it); "
+        raise InputError(f"{w.out}: could not lock '{self.path}' (another run took it); "
                          "try again or choose another folder")
 
     def _remove_replaced(self) -> None:
@@ -267,7 +297,7 @@ class OutputFolder:
 
         data = {
             "robotprint": __version__,
-            "command": command_line(),
+            "command": self.command,
             "status": status,
             "started": self.started,
             "finished": None if status == "running" else time.strftime("%Y-%m-%dT%H:%M:%S%z"),

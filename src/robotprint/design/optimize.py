@@ -1,6 +1,9 @@
 """Inverse design end to end: GA (or CMA-ES, DE), refinement, files and figures.
 
-``optimize`` writes into its output folder (each file atomically):
+``optimize`` keeps its output folder as the command line does (:mod:`robotprint.outdir`:
+a manifest of the run's files, a lock while it writes; a folder holding an earlier run
+is refused unless ``force=True`` or, for the same run, ``resume=True``) and writes into
+it (each file atomically):
 
 - ``best.json``: the best design by parameter name, its cost, the cost before refinement,
   the model (and, for the full model, the scheme) and any warnings (a best design on a
@@ -37,6 +40,7 @@ from robotprint.design.refine import Refinement, distinct, refine
 from robotprint.design.space import Design, load_design
 from robotprint.errors import InputError
 from robotprint.io import json_safe, load_target, read_target_meta
+from robotprint.outdir import API, OutputFolder
 from robotprint.parallel import Distributed, Executor, make_executor
 from robotprint.progress import Progress
 
@@ -104,7 +108,7 @@ def optimize(
     design: Design | str | Path,
     target: np.ndarray | str | Path,
     seed: int = 0,
-    out: str | Path | None = None,
+    out: str | Path | OutputFolder | None = None,
     resume: bool = False,
     optimizer: str = "ga",
     refine_best: bool | None = None,
@@ -115,6 +119,7 @@ def optimize(
     workers: int | None = None,
     scheduler: str | None = None,
     target_meta: dict[str, Any] | None = None,
+    force: bool = False,
 ) -> OptimizeResult:
     """Find the designs that print a target pattern.
 
@@ -124,10 +129,16 @@ def optimize(
     target : (N, 3) array m, or a target file (.mat with ``ri``, .npz, .csv)
     seed : int
         Seed of the random generator: the same seed gives the same result.
-    out : path, optional
+    out : path or OutputFolder, optional
         Folder for the files (see the module docstring); nothing is written without it.
+        A new or empty folder is taken; one holding an earlier run's files (its
+        ``manifest.json`` lists them) only with ``force`` or ``resume``; one another run
+        is writing into, or a non-empty one without a manifest, never. An
+        :class:`~robotprint.outdir.OutputFolder` is one the caller already holds (the
+        command line's): it is written into as it is.
     resume : bool
-        Continue from ``out/checkpoint.json`` (GA, gradient and hybrid).
+        Continue the same run (design, target, seed and optimizer) from
+        ``out/checkpoint.json`` (GA, gradient and hybrid).
     optimizer : {"ga", "cma", "de", "gradient", "hybrid"}
         ``gradient``: bounded quasi-Newton with exact gradients from several starts;
         ``hybrid``: the GA or CMA-ES on the scalar parameters, then the gradient on all
@@ -149,6 +160,8 @@ def optimize(
     target_meta : dict, optional
         What the target file records about how it was made (read from ``target`` when it
         is a path); a target made by another model than the design's gives a warning.
+    force : bool
+        Replace the files of the earlier run in ``out`` (only those its manifest lists).
 
     Returns
     -------
@@ -172,15 +185,47 @@ def optimize(
         raise InputError(f"target: has {points.shape[0]} droplets, the design releases {count}")
     if optimizer not in OPTIMIZERS:
         raise InputError(f"--optimizer: '{optimizer}' is not {' | '.join(OPTIMIZERS)}")
+    if resume and out is None:
+        raise InputError("resume: give out, the folder of the run to continue")
+    folder = out if isinstance(out, OutputFolder) else None
+    if out is not None and folder is None:
+        folder = OutputFolder(Path(out), force=force, resume=resume,
+                              identity=run_identity(design, points, seed, optimizer),
+                              command=f"robotprint.optimize({design.spec.name!r}, seed={seed}, "
+                              f"optimizer={optimizer!r}) from Python", words=API)
+        folder.check()
     own_executor = not isinstance(executor, Executor)
     pool = make_executor(executor, workers, scheduler) if own_executor else executor
     try:
-        outcome = _optimize(design, points, seed, out, resume, optimizer, progress, threads,
-                            pool, target_meta or {})
+        if folder is None or folder is out:  # nothing to hold, or the caller holds it
+            return _optimize(design, points, seed, out if folder is None else folder.path,
+                             resume, optimizer, progress, threads, pool, target_meta or {})
+        return _held(folder, lambda: _optimize(design, points, seed, folder.path, resume,
+                                               optimizer, progress, threads, pool,
+                                               target_meta or {}))
     finally:
         if own_executor:
             pool.close()
-    return outcome
+
+
+def _held(folder: OutputFolder, task: Any) -> Any:
+    """Run ``task()`` holding ``folder``: its manifest ends ``complete``, ``interrupted``
+    (Ctrl-C: the checkpoint lets it resume) or ``failed``; a run stopped by bad input
+    before writing anything leaves no folder it made."""
+    folder.acquire()
+    try:
+        value = task()
+    except InputError:
+        folder.abandon()
+        raise
+    except KeyboardInterrupt:
+        folder.finish("interrupted")
+        raise
+    except BaseException:
+        folder.finish("failed")
+        raise
+    folder.finish("complete")
+    return value
 
 
 def run_identity(design: Design, points: np.ndarray, seed: int, optimizer: str) -> str:
