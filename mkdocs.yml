@@ -3,6 +3,8 @@ site_description: Simulate and inverse-design electrified free-form robotic 3D p
 copyright: Copyright &copy; 2026 robotprint developers (MIT licence)
 docs_dir: docs
 strict: true
+validation:
+  anchors: warn  # a link to a heading that is not there fails the strict build too
 hooks:
   - tools/mkdocs_hooks.py
 

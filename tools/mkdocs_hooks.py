@@ -2,7 +2,8 @@
 
 ``docs/scenario.md`` is generated from the scenario's field descriptions, which write
 tables as ``[z][x]`` (row z, column x). Markdown would read that as a reference link, so
-the brackets are escaped when the site is built; the file itself stays as generated.
+the brackets are escaped when the site is built (outside code); the file itself stays as
+generated.
 """
 
 from __future__ import annotations
@@ -13,10 +14,13 @@ _REFERENCE_LIKE = re.compile(r"\[(\w+)\]\[(\w+)\]")
 
 
 def on_page_markdown(markdown: str, **_: object) -> str:
-    """Escape ``[a][b]`` outside code spans in table rows."""
+    """Escape ``[a][b]`` outside code spans and fenced code blocks."""
     lines = []
+    fenced = False
     for line in markdown.splitlines():
-        if line.startswith("|"):
+        if line.lstrip().startswith("```"):
+            fenced = not fenced
+        elif not fenced:
             parts = line.split("`")
             parts[::2] = [_REFERENCE_LIKE.sub(r"\\[\1\\]\\[\2\\]", p) for p in parts[::2]]
             line = "`".join(parts)

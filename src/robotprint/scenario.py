@@ -112,7 +112,7 @@ class Material(_Section):
 
 
 def pattern_mask(pattern: str, n: int) -> list[list[bool]]:
-    """The n x n on/off table [z][x] of a shorthand bed pattern.
+    """The n x n on/off table ``[z][x]`` of a shorthand bed pattern.
 
     Parameters
     ----------

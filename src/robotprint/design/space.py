@@ -327,7 +327,7 @@ class DesignSpace:
         return x
 
     def table(self, x: np.ndarray, name: str) -> np.ndarray:
-        """A table parameter's values as (n, n) [z][x]."""
+        """A table parameter's values as (n, n), ``[z][x]``."""
         spec = self.array(name)
         if spec is None:
             raise KeyError(name)
@@ -352,7 +352,7 @@ class DesignSpace:
 
         A charge table becomes ``bed.pixel_charge`` (n x n); a relaxed mask m multiplies
         the pixel charge (the design's ``bed.pixel_charge`` if free, else the scenario's):
-        pixel (z, x) carries m[z][x] times it.
+        pixel (z, x) carries ``m[z][x]`` times it.
         """
         if not self.arrays:
             return scenario.with_overrides(self.as_dict(x))
