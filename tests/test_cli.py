@@ -516,3 +516,10 @@ def test_a_folder_written_from_python_resumes_on_the_command_line_and_back(tmp_p
     with pytest.raises(rp.InputError, match="no manifest.json"):
         rp.optimize("part2", course_npz, out=mine, force=True, ga=short, refine_best=False)
     assert [p.name for p in mine.iterdir()] == ["thesis.tex"]
+
+
+def test_a_run_where_nothing_lands_says_so(tmp_path):
+    proc = run("simulate", "assignment", "--set", "numerics.duration=0.03", "--no-figures",
+               "--out", str(tmp_path / "o"))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("none landed, so no mean flight time or spread") == 2

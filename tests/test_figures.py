@@ -112,6 +112,15 @@ def test_a_charge_table_is_drawn_by_charge_with_a_diverging_colour_bar(small):
     assert any(ax.get_ylabel() == "pixel charge [C]" for ax in fig.axes)
 
 
+def test_a_charge_table_of_zeros_or_of_one_charge_is_drawn(small):
+    for table, labels in ((np.zeros((10, 10)), {"pixels off"}),
+                          (np.where(np.eye(10) > 0, -8e-5, 0.0),
+                           {"charged pixels (-8e-05 C each)", "pixels off"})):
+        fig = plots.pattern(rp.simulate(small.replace(bed={"pixel_charge": table})))
+        assert labels <= set(_legend_labels(fig.axes[0]))
+        assert not any(ax.get_ylabel() == "pixel charge [C]" for ax in fig.axes)
+
+
 def test_the_comparison_does_not_share_axes_and_each_panel_fits_its_pattern(runs):
     with_field, without = runs
     fig = plots.comparison(with_field, without)
@@ -202,3 +211,13 @@ def test_the_animation_has_a_temperature_colour_bar(runs, tmp_path, small):
         matplotlib.figure.Figure.colorbar = original
     assert labels == [("coolwarm", min(sc.bed.temperature, sc.air.temperature),
                        sc.droplet.initial_temperature)]
+
+
+def test_a_run_where_nothing_lands_says_so_rather_than_zeros(small):
+    cut = small.with_overrides({"numerics.settling_time": 0.005})  # no droplet reaches the bed
+    runs = rp.simulate(cut), rp.simulate(cut, field=False)
+    summary = runs[0].summary()
+    assert summary["outcomes"] == {"not landed in time": cut.release_times().size}
+    assert summary["mean_flight_time"] is None and summary["spread"] is None
+    titles = [ax.get_title() for ax in plots.comparison(*runs).axes]
+    assert all("none landed" in t for t in titles[:2])

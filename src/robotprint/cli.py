@@ -97,11 +97,14 @@ def _check_outputs(out: Path, names: tuple[str, ...]) -> None:
 
 def _echo_summary(prefix: str, summary: dict) -> None:
     outcomes = ", ".join(f"{v} {k}" for k, v in summary["outcomes"].items())
+    landed = ("none landed, so no mean flight time or spread"
+              if summary["mean_flight_time"] is None else
+              f"mean flight time {summary['mean_flight_time']:.4f} s; "
+              f"spread {summary['spread']:.4f} m")
     typer.echo(
         f"{prefix}: {summary['droplets']} droplets ({outcomes}); "
-        f"on the bed {100 * summary['on_bed_fraction']:.1f}%; "
-        f"mean flight time {summary['mean_flight_time']:.4f} s; "
-        f"spread {summary['spread']:.4f} m; wall time {summary['wall_time']:.3f} s"
+        f"on the bed {100 * summary['on_bed_fraction']:.1f}%; {landed}; "
+        f"wall time {summary['wall_time']:.3f} s"
     )
 
 

@@ -76,7 +76,7 @@ def draw_bed(ax: Axes, scenario: Any, three_d: bool = False, field_on: bool = Tr
                 label="pixels (field off)")
         return None
     art = None
-    if isinstance(scenario.bed.pixel_charge, list) and np.ptp(charge[on]) > 0:
+    if isinstance(scenario.bed.pixel_charge, list) and on.any() and np.ptp(charge[on]) > 0:
         limit = float(np.max(np.abs(charge[on])))
         art = scatter(on, marker="D", s=size, c=charge[on], cmap=CHARGE_CMAP, vmin=-limit,
                       vmax=limit, edgecolors="0.2", linewidths=0.4,
@@ -181,9 +181,11 @@ def comparison(with_field: Result, without_field: Result) -> Figure:
     for ax, res, name in zip(axes, (with_field, without_field), ("with", "without"),
                              strict=True):
         s = res.summary()
+        landed = ("none landed" if s["spread"] is None else
+                  f"spread {s['spread']:.3f} m, mean flight time {s['mean_flight_time']:.3f} s")
         pattern(res, ax=ax, fit=True,
                 title=f"{name} the charged bed: {100 * s['on_bed_fraction']:.0f}% on the bed"
-                f"\nspread {s['spread']:.3f} m, mean flight time {s['mean_flight_time']:.3f} s")
+                f"\n{landed}")
     return fig
 
 

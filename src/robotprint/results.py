@@ -105,8 +105,8 @@ class Result:
     def summary(self) -> dict[str, Any]:
         """Counts by outcome, on-bed fraction, mean flight time (s), spread (m), wall time.
 
-        The spread is the RMS distance of the landed droplets from their mean landing
-        point, m.
+        The mean flight time and the spread (the RMS distance of the landed droplets from
+        their mean landing point, m) are of the landed droplets: None when none landed.
         """
         landed = self.landed
         pos = self.landing_position[landed]
@@ -115,10 +115,10 @@ class Result:
             "droplets": self.count,
             "outcomes": {k: v for k, v in counts.items() if v},
             "on_bed_fraction": float(self.on_bed.mean()) if self.count else 0.0,
-            "mean_flight_time": float(self.flight_time[landed].mean()) if landed.any() else 0.0,
+            "mean_flight_time": float(self.flight_time[landed].mean())
+            if landed.any() else None,
             "spread": float(np.sqrt(np.mean(np.sum((pos - pos.mean(0)) ** 2, 1))))
-            if landed.any()
-            else 0.0,
+            if landed.any() else None,
             "wall_time": self.wall_time,
         }
 
