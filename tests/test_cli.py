@@ -523,3 +523,61 @@ def test_a_run_where_nothing_lands_says_so(tmp_path):
                "--out", str(tmp_path / "o"))
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.count("none landed, so no mean flight time or spread") == 2
+
+
+def test_python_keeps_a_held_folder_out_and_checks_a_resume_first(tmp_path, course_npz):
+    import os
+
+    import robotprint as rp
+    from robotprint.outdir import API, OutputFolder
+
+    short = {"ga": {"generations": 2, "tolerance": 0.0}, "refine_best": False}
+    out = tmp_path / "o"
+    held = OutputFolder(out, words=API)  # another thread's run of this process
+    held.check()
+    held.acquire()
+    for extra in ({}, {"force": True}, {"resume": True}):
+        with pytest.raises(rp.InputError, match=f"another robotprint run .process {os.getpid()}"):
+            rp.optimize("part2", course_npz, out=out, **short, **extra)
+    held.finish()
+    (out / ".robotprint.lock").write_text(json.dumps({"pid": os.getpid()}))  # left over
+    rp.optimize("part2", course_npz, out=out, force=True, **short)
+    assert not (out / ".robotprint.lock").exists()
+    # a resume is checked before the folder is taken: the manifest keeps its record
+    before = (out / "manifest.json").read_text()
+    (out / "checkpoint.json").write_text("{broken")
+    with pytest.raises(rp.InputError, match="checkpoint"):
+        rp.optimize("part2", course_npz, out=out, resume=True, **short)
+    assert (out / "manifest.json").read_text() == before
+    with pytest.raises(rp.InputError, match="only the GA, the gradient optimizer and the hybrid"):
+        rp.optimize("part2", course_npz, out=out, resume=True, optimizer="cma", **short)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(rp.InputError, match="does not exist; run without --resume"):
+        rp.optimize("part2", course_npz, out=empty, resume=True, **short)
+    assert list(empty.iterdir()) == []
+
+
+def test_a_folder_an_earlier_version_wrote_without_a_manifest_resumes(tmp_path, course_npz):
+    import robotprint as rp
+
+    out = tmp_path / "old"
+    rp.optimize("part2", course_npz, seed=2, out=out, ga={"generations": 2, "tolerance": 0.0},
+                refine_best=False)
+    (out / "manifest.json").unlink()  # as rp.optimize wrote it before it kept one
+    proc = run("optimize", "part2", "--target", str(course_npz), "--out", str(out),
+               "--seed", "2", "--generations", "3", "--tol", "0", "--no-refine", "--resume")
+    assert proc.returncode == 0, proc.stderr
+    assert "generation 2 of 3 done" in proc.stdout
+    assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
+    (out / "manifest.json").unlink()
+    with pytest.raises(rp.InputError, match="checkpoint"):  # another seed's checkpoint
+        rp.optimize("part2", course_npz, seed=5, out=out, resume=True, refine_best=False)
+    rp.optimize("part2", course_npz, seed=5, out=out, force=True, optimizer="cma",
+                ga={"generations": 2}, refine_best=False)
+    assert not (out / "checkpoint.json").exists()
+    (out / "manifest.json").unlink()
+    (out / "notes.txt").write_text("mine\n")  # not a file optimize writes: not adopted
+    with pytest.raises(rp.InputError, match="no manifest.json"):
+        rp.optimize("part2", course_npz, seed=5, out=out, force=True, refine_best=False)
+    assert (out / "notes.txt").read_text() == "mine\n"

@@ -198,8 +198,9 @@ def _stop_children() -> None:
 
 
 def _folder(out: Path, force: bool = False, resume: bool = False,
-            identity: str | None = None, outputs: tuple[str, ...] = ()) -> Any:
-    folder = OutputFolder(out, force=force, resume=resume, identity=identity)
+            identity: str | None = None, outputs: tuple[str, ...] = (),
+            adopt: tuple[str, ...] = ()) -> Any:
+    folder = OutputFolder(out, force=force, resume=resume, identity=identity, adopt=adopt)
     folder.check()
     _check_outputs(out, outputs)
     return folder
@@ -400,7 +401,14 @@ def optimize(
     overrides: SetOption = None,
 ) -> None:
     """Inverse design: find the parameters that print a target pattern."""
-    from robotprint.design.optimize import OPTIMIZERS, run_identity
+    from robotprint.design.optimize import (
+        NOT_RESUMABLE,
+        OPTIMIZERS,
+        OUTPUTS,
+        RESUMABLE,
+        resume_point,
+        run_identity,
+    )
     from robotprint.design.space import load_design
     from robotprint.io import load_target, read_target_meta
 
@@ -409,9 +417,8 @@ def optimize(
         _check_seed(seed)
         if optimizer not in OPTIMIZERS:
             raise InputError(f"--optimizer: '{optimizer}' is not {' | '.join(OPTIMIZERS)}")
-        if resume and optimizer not in ("ga", "gradient", "hybrid"):
-            raise InputError("--resume: only the GA, the gradient optimizer and the hybrid "
-                             "write a checkpoint")
+        if resume and optimizer not in RESUMABLE:
+            raise InputError(f"--resume: {NOT_RESUMABLE}")
         executor = _executor(executor, dask_scheduler)
         if workers is not None and not 1 <= workers <= MAX_WORKERS:
             raise InputError(f"--workers: must be a whole number in [1, {MAX_WORKERS}] "
@@ -421,19 +428,12 @@ def optimize(
         points = load_target(target, loaded.scenario.release_times().size)
         meta = read_target_meta(target)
         identity = run_identity(loaded, points, seed, optimizer)
-        folder = _folder(out, force, resume, identity,
-                         outputs=("best.json", "top.csv", "history.csv", "checkpoint.json"))
+        folder = _folder(out, force, resume, identity, outputs=OUTPUTS, adopt=OUTPUTS)
         state = None
         resuming = None
-        if resume and optimizer == "ga":
-            from robotprint.design.ga import read_checkpoint
-
-            state = read_checkpoint(checkpoint, identity, loaded.spec.ga.population,
-                                    loaded.space.size, (loaded.space.lower, loaded.space.upper))
-        elif resume:
-            from robotprint.design.gradient import describe_checkpoint
-
-            resuming = describe_checkpoint(checkpoint, identity, loaded, optimizer)
+        if resume:
+            found = resume_point(checkpoint, identity, loaded, optimizer)
+            state, resuming = (None, found) if isinstance(found, str) else (found, None)
     except InputError as exc:
         _fail(str(exc))
         return
@@ -456,7 +456,7 @@ def optimize(
                    scheduler=dask_scheduler, target_meta=meta)
 
     def interrupted() -> str:
-        if optimizer not in ("ga", "gradient", "hybrid"):
+        if optimizer not in RESUMABLE:
             return f"optimize ({optimizer}) stopped; it keeps no checkpoint, run it again"
         held = _checkpoint_contents(checkpoint, loaded, optimizer)
         if held is None:

@@ -32,6 +32,7 @@ import os
 import shlex
 import socket
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -41,6 +42,7 @@ from robotprint.errors import InputError
 
 MANIFEST = "manifest.json"
 LOCK = ".robotprint.lock"
+
 
 class Words(NamedTuple):
     """How messages name the folder (``out``), its replacement (``force``) and its
@@ -55,6 +57,11 @@ class Words(NamedTuple):
 #: The command line's flags and the Python arguments of :func:`robotprint.optimize`.
 CLI = Words("--out", "--force", "--resume", "")
 API = Words("out", "force", "resume", "=True")
+
+#: The folders (resolved paths) whose lock a run of this process holds: a lock naming this
+#: process is held if its folder is here, and left over from an ended run if not.
+_HELD: set[str] = set()
+_HELD_GUARD = threading.Lock()
 
 
 def command_line() -> str:
@@ -101,7 +108,8 @@ def _read_manifest(folder: Path, words: Words = CLI) -> dict[str, Any] | None:
 
 
 def _lock_owner(folder: Path) -> dict[str, Any] | None:
-    """The live holder of the folder's lock, or None (no lock, or a stale one)."""
+    """The live holder of the folder's lock, or None (no lock, or a stale one); a run of
+    this process (another thread's) holds it while its folder is in :data:`_HELD`."""
     path = folder / LOCK
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -118,7 +126,8 @@ def _lock_owner(folder: Path) -> dict[str, Any] | None:
     if host and host != socket.gethostname():
         return data  # another machine's process: it cannot be checked, so it holds
     if pid == os.getpid():
-        return None
+        with _HELD_GUARD:
+            return data if str(folder.resolve()) in _HELD else None
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -148,12 +157,19 @@ class OutputFolder:
         command line, :func:`command_line`).
     words : Words, optional
         How messages name ``out``, ``force`` and ``resume``: :data:`CLI` or :data:`API`.
+    adopt : tuple of str, optional
+        The files this kind of run writes: a folder without a manifest that holds only
+        such files is taken as an earlier run of its kind that kept no manifest (as
+        ``rp.optimize`` did before it kept one), so ``force`` replaces it and ``resume``
+        continues it (whose run it is, the caller checks: for ``optimize``, the
+        checkpoint's identity).
     """
 
     def __init__(self, path: Path, force: bool = False, resume: bool = False,
                  identity: str | None = None, command: str | None = None,
-                 words: Words = CLI) -> None:
+                 words: Words = CLI, adopt: tuple[str, ...] = ()) -> None:
         self.words = words
+        self.adopt = frozenset(adopt)
         if force and resume:
             raise InputError(f"{words.force}: give {words.force}{words.on} (start afresh) "
                              f"or {words.resume}{words.on} (continue), not both")
@@ -196,6 +212,10 @@ class OutputFolder:
         w = self.words
         entries = _entries(self.path)
         manifest = _read_manifest(self.path, w)
+        adopted = manifest is None and bool(entries) and self.adopt.issuperset(entries)
+        if adopted:
+            manifest = {"command": "an earlier run that kept no manifest", "status": "unknown",
+                        "started": "?", "identity": None, "files": entries, "foreign": []}
         if manifest is None:
             if entries:
                 if self.resume:
@@ -210,7 +230,8 @@ class OutputFolder:
         earlier = (f"{manifest.get('command', 'an earlier run')} "
                    f"({manifest.get('status', '?')}, {manifest.get('started', '?')})")
         if self.resume:
-            if self.identity is None or manifest.get("identity") != self.identity:
+            if not adopted and (self.identity is None
+                                or manifest.get("identity") != self.identity):
                 raise InputError(f"{w.resume}: '{self.path}' holds another run "
                                  f"({earlier}); {w.resume}{w.on} continues only the same "
                                  "design, target, seed and optimizer")
@@ -268,9 +289,15 @@ class OutputFolder:
                 with contextlib.suppress(FileNotFoundError):
                     path.unlink()  # stale: its process is gone; take it over
                 continue
-            with os.fdopen(fd, "w", encoding="utf-8") as handle:
-                handle.write(text)
+            with _HELD_GUARD:  # before the pid is in the file: never "ours but stale"
+                _HELD.add(str(self.path.resolve()))
             self.locked = True
+            try:
+                with os.fdopen(fd, "w", encoding="utf-8") as handle:
+                    handle.write(text)
+            except BaseException:
+                self.release()
+                raise
             return
         raise InputError(f"{w.out}: could not lock '{self.path}' (another run took it); "
                          "try again or choose another folder")
@@ -339,4 +366,6 @@ class OutputFolder:
         if self.locked:
             with contextlib.suppress(FileNotFoundError):
                 (self.path / LOCK).unlink()
+            with _HELD_GUARD:
+                _HELD.discard(str(self.path.resolve()))
             self.locked = False

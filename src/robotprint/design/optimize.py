@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ import numpy as np
 
 from robotprint import atomic, plots
 from robotprint.design.baselines import run_cma, run_de
-from robotprint.design.ga import HISTORY_COLUMNS, run_ga
+from robotprint.design.ga import HISTORY_COLUMNS, GAState, read_checkpoint, run_ga
 from robotprint.design.problem import Problem, make_problem
 from robotprint.design.refine import Refinement, distinct, refine
 from robotprint.design.space import Design, load_design
@@ -46,6 +47,15 @@ from robotprint.progress import Progress
 
 #: Every optimizer ``optimize`` runs.
 OPTIMIZERS = ("ga", "cma", "de", "gradient", "hybrid")
+
+#: The files ``optimize`` writes into its folder (a folder of only these, without a
+#: manifest, is an earlier version's run: see :class:`robotprint.outdir.OutputFolder`).
+OUTPUTS = ("best.json", "top.csv", "history.csv", "first-stage.csv", "convergence.png",
+           "pattern.png", "charges.png", "checkpoint.json")
+
+#: The optimizers that write a checkpoint, and so can be resumed.
+RESUMABLE = ("ga", "gradient", "hybrid")
+NOT_RESUMABLE = "only the GA, the gradient optimizer and the hybrid write a checkpoint"
 
 
 @dataclass
@@ -138,7 +148,8 @@ def optimize(
         command line's): it is written into as it is.
     resume : bool
         Continue the same run (design, target, seed and optimizer) from
-        ``out/checkpoint.json`` (GA, gradient and hybrid).
+        ``out/checkpoint.json`` (GA, gradient and hybrid), also one that an earlier
+        version wrote without a manifest.
     optimizer : {"ga", "cma", "de", "gradient", "hybrid"}
         ``gradient``: bounded quasi-Newton with exact gradients from several starts;
         ``hybrid``: the GA or CMA-ES on the scalar parameters, then the gradient on all
@@ -161,13 +172,23 @@ def optimize(
         What the target file records about how it was made (read from ``target`` when it
         is a path); a target made by another model than the design's gives a warning.
     force : bool
-        Replace the files of the earlier run in ``out`` (only those its manifest lists).
+        Replace the files of the earlier run in ``out`` (only those its manifest lists,
+        or, from an earlier version without a manifest, a folder of only ``optimize``'s
+        own files: :data:`OUTPUTS`).
 
     Returns
     -------
     OptimizeResult
         ``warnings`` lists, one line each, a best design on a bound of its search box
         and a target made by another model (also written to ``best.json``).
+
+    Raises
+    ------
+    InputError
+        Bad input, found before anything is written: the design, the target, the
+        optimizer, an ``out`` that may not be written into (see ``out``), a ``resume``
+        without ``out``, of an optimizer that keeps no checkpoint, or whose checkpoint is
+        missing or of another run.
     """
     if not isinstance(design, Design):
         design = load_design(design)
@@ -187,13 +208,20 @@ def optimize(
         raise InputError(f"--optimizer: '{optimizer}' is not {' | '.join(OPTIMIZERS)}")
     if resume and out is None:
         raise InputError("resume: give out, the folder of the run to continue")
+    if resume and optimizer not in RESUMABLE:
+        raise InputError(f"resume: {NOT_RESUMABLE} (optimizer '{optimizer}' keeps none)")
+    if isinstance(out, OutputFolder) and not out.locked:
+        raise ValueError("out: an OutputFolder must be held by its caller (acquire() it)")
     folder = out if isinstance(out, OutputFolder) else None
     if out is not None and folder is None:
-        folder = OutputFolder(Path(out), force=force, resume=resume,
-                              identity=run_identity(design, points, seed, optimizer),
+        identity = run_identity(design, points, seed, optimizer)
+        folder = OutputFolder(Path(out), force=force, resume=resume, identity=identity,
                               command=f"robotprint.optimize({design.spec.name!r}, seed={seed}, "
-                              f"optimizer={optimizer!r}) from Python", words=API)
+                              f"optimizer={optimizer!r}) from Python", words=API,
+                              adopt=OUTPUTS)
         folder.check()
+        if resume:  # before the folder is taken: a missing or foreign checkpoint is refused
+            resume_point(folder.path / "checkpoint.json", identity, design, optimizer)
     own_executor = not isinstance(executor, Executor)
     pool = make_executor(executor, workers, scheduler) if own_executor else executor
     try:
@@ -208,7 +236,26 @@ def optimize(
             pool.close()
 
 
-def _held(folder: OutputFolder, task: Any) -> Any:
+def resume_point(checkpoint: Path, identity: str, design: Design,
+                 optimizer: str) -> GAState | str:
+    """Check the checkpoint a run resumes from: the GA's state, or for the gradient and
+    the hybrid one line on where they continue.
+
+    Raises
+    ------
+    InputError
+        Missing, unreadable, or of another run (design, target, seed or optimizer).
+    """
+    if optimizer == "ga":
+        ga = design.spec.ga
+        return read_checkpoint(checkpoint, identity, ga.population, design.space.size,
+                               (design.space.lower, design.space.upper))
+    from robotprint.design.gradient import describe_checkpoint
+
+    return describe_checkpoint(checkpoint, identity, design, optimizer)
+
+
+def _held(folder: OutputFolder, task: Callable[[], OptimizeResult]) -> OptimizeResult:
     """Run ``task()`` holding ``folder``: its manifest ends ``complete``, ``interrupted``
     (Ctrl-C: the checkpoint lets it resume) or ``failed``; a run stopped by bad input
     before writing anything leaves no folder it made."""
