@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 import robotprint as rp
 from robotprint.design.problem import FullModelProblem
 from robotprint.integrate.many import global_step, many_body, run_many
-from robotprint.integrate.status import LANDED
+from robotprint.integrate.status import FAILED, LANDED
 from robotprint.physics.contact import (
     damping_ratio,
     equilibrium_overlap,
@@ -28,6 +28,7 @@ from robotprint.physics.contact import (
 )
 from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.physics.interactions import fmm_available, pair_field
+from robotprint.physics.materials import droplet_properties
 
 QUIET = {"physics.electric": "off", "physics.drag": "off", "physics.convection": "off",
          "physics.radiation": "off", "physics.drag_heating": "off"}
@@ -202,6 +203,23 @@ def test_a_droplet_bounces_off_the_bed_with_the_restitution_asked_for(law):
         initial = np.array([[0.0, sc.droplet.radius + 1e-5, 0.0, 0.0, -1.0, 0.0, 400.0]])
         final = run_many(sc, initial, np.zeros(1), 0.002).outcome.final[0]
         assert final[4] == pytest.approx(e, rel=0.05 if law == "linear" else 0.01)
+
+
+def test_a_droplet_that_sinks_through_the_bed_is_failed_not_bounced():
+    # zero gravity, 1 m/s onto the bed, a nearly elastic linear spring: the deepest
+    # overlap is about v sqrt(m/k). At k = m v^2 / (2R)^2 the centre would pass the bed's
+    # plane (the droplet through the bed): reported as failed at the step before. At
+    # k = m v^2 / (R/2)^2 it bounces.
+    base = scenario(**{"physics.deposition": "stack", "contact.capture": "rest",
+                       "physics.gravity": "off", "contact.restitution": 0.9})
+    radius = base.droplet.radius
+    mass = droplet_properties(base.droplet, base.material).mass
+    initial = np.array([[0.0, radius + 1e-5, 0.0, 0.0, -1.0, 0.0, 400.0]])
+    for depth, sinks in ((2.0 * radius, True), (0.5 * radius, False)):
+        sc = base.with_overrides({"contact.stiffness": mass / depth**2})
+        out = run_many(sc, initial, np.zeros(1), 0.02).outcome
+        assert (out.status[0] == FAILED) == sinks
+        assert out.final[0, 1] > 0.0 and (sinks or out.final[0, 4] > 0.5)  # bounced up
 
 
 def test_droplets_falling_on_one_spot_stack_into_a_column_by_capture():

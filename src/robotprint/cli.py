@@ -270,8 +270,9 @@ def simulate(
         failed = results[0].summary()["outcomes"].get("integration failed", 0)
         if failed:
             _warn(f"{failed} droplets could not be integrated (a state that is not finite, "
-                  "or a landing too hot to follow on the bed); they are reported as "
-                  "'integration failed'")
+                  "a landing too hot to follow on the bed, or with contact.capture = rest "
+                  "a droplet that sank through the bed: raise contact.stiffness); they are "
+                  "reported as 'integration failed'")
 
     _work(task, folder, lambda: f"simulate stopped; '{out}' holds no complete results")
     typer.echo(f"wrote {out}/")

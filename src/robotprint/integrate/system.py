@@ -358,7 +358,9 @@ def settle(count, state, new, k, h, limits, level, radius, deposits, grid, stack
     ``code[i]``: -1 flies on (``new[i]`` is its state), 0 came to rest (its resting state in
     ``out_state[i]``, at fraction ``out_state[i, 7]`` of the step, on ``partner[i]``: -1
     the bed, >= 0 a deposit, -3 where it came to rest in contact), 2 left the domain,
-    3 failed (a non-finite state: ``out_state[i]`` keeps the step's start).
+    3 failed (a non-finite state, or with ``rest`` a centre below the bed's plane, sunk
+    deeper than its radius: the contact is too soft for its landing, and the pixels'
+    field there is not the bed's; ``out_state[i]`` keeps the step's start).
     """
     point = np.empty(3)
     quiet = np.zeros(count, dtype=np.bool_)
@@ -372,7 +374,7 @@ def settle(count, state, new, k, h, limits, level, radius, deposits, grid, stack
         for j in range(STATE):
             if not np.isfinite(new[i, j]):
                 finite = False
-        if not finite:
+        if not finite or (rest and new[i, 1] < level - radius):
             for j in range(STATE):
                 out_state[i, j] = state[i, j]
             out_state[i, STATE] = 0.0
