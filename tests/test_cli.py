@@ -581,3 +581,16 @@ def test_a_folder_an_earlier_version_wrote_without_a_manifest_resumes(tmp_path, 
     with pytest.raises(rp.InputError, match="no manifest.json"):
         rp.optimize("part2", course_npz, seed=5, out=out, force=True, refine_best=False)
     assert (out / "notes.txt").read_text() == "mine\n"
+
+
+def test_a_missing_tool_is_not_called_a_write_failure(tmp_path):
+    import os
+
+    env = {**os.environ, "IMAGEIO_FFMPEG_EXE": str(tmp_path / "no-ffmpeg")}
+    proc = subprocess.run([sys.executable, "-m", "robotprint", "simulate", "example", *SMALL,
+                           "--animate", "mp4", "--no-compare", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert lines[-1] == (f"robotprint: error: cannot use '{tmp_path / 'no-ffmpeg'}': No such "
+                         "file or directory")

@@ -161,9 +161,13 @@ def _work(task: Callable[[], Any], folder: Any = None,
                 folder.finish("failed")
         if isinstance(error, InputError):
             _fail(str(error))
-        if isinstance(error, OSError):  # a full disk, a folder that went away
+        if isinstance(error, OSError):  # a full disk, a folder that went away, a tool
             where = f"'{error.filename}': " if error.filename else ""
-            typer.echo(f"robotprint: error: cannot write {where}{error.strerror or error}",
+            inside = folder is not None and error.filename is not None and (
+                Path(os.fspath(error.filename)).resolve().is_relative_to(
+                    folder.path.resolve()))
+            verb = "cannot write" if inside or error.filename is None else "cannot use"
+            typer.echo(f"robotprint: error: {verb} {where}{error.strerror or error}",
                        err=True)
             raise typer.Exit(1)
         raise error
@@ -360,7 +364,8 @@ def target(
 @app.command()
 def optimize(
     design: Annotated[str, typer.Argument(
-        metavar="DESIGN", help="a design preset (part2, section2.2, assignment-full) or a "
+        metavar="DESIGN", help="a design preset (robotprint presets lists them: part2, "
+        "section2.2, assignment-full, assignment-wide, bed-square) or a "
         "design TOML file")],
     target: Annotated[Path, typer.Option(
         metavar="FILE", help="target pattern: .mat with ri, .npz, .csv")],
