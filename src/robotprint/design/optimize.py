@@ -205,7 +205,7 @@ def optimize(
     if points.shape != (count, 3):
         raise InputError(f"target: has {points.shape[0]} droplets, the design releases {count}")
     if optimizer not in OPTIMIZERS:
-        raise InputError(f"--optimizer: '{optimizer}' is not {' | '.join(OPTIMIZERS)}")
+        raise InputError(f"optimizer: '{optimizer}' is not {' | '.join(OPTIMIZERS)}")
     if resume and out is None:
         raise InputError("resume: give out, the folder of the run to continue")
     if resume and optimizer not in RESUMABLE:
