@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 
@@ -474,13 +475,31 @@ def test_ctrl_c_at_the_terminal_stops_the_worker_processes_too(tmp_path, course_
     assert left == []
 
 
+def py_optimize(target, out, **kwargs) -> str:
+    """``rp.optimize("part2", target, out=out, **kwargs)`` in a fresh interpreter, as a
+    user's script runs it (the test session's own registered schemes and laws would
+    change the run's identity); its last line: ``cost <Pi>`` or ``InputError: <message>``."""
+    args = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
+    code = ("import robotprint as rp\n"
+            "try:\n"
+            f"    print('cost', repr(rp.optimize('part2', {str(target)!r}, out={str(out)!r}, "
+            f"{args}).cost))\n"
+            "except rp.InputError as exc:\n"
+            "    print('InputError:', exc)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.strip().splitlines()[-1]
+
+
+SHORT = {"ga": {"generations": 2, "tolerance": 0.0}, "refine_best": False}
+
+
 def test_a_folder_written_from_python_resumes_on_the_command_line_and_back(tmp_path,
                                                                           course_npz):
-    import robotprint as rp
-
     out = tmp_path / "o"
-    short = {"generations": 2, "tolerance": 0.0}
-    first = rp.optimize("part2", course_npz, seed=3, out=out, ga=short, refine_best=False)
+    first = py_optimize(course_npz, out, seed=3, **SHORT)
+    assert first.startswith("cost"), first
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "complete" and manifest["identity"]
     assert "robotprint.optimize('part2', seed=3" in manifest["command"]
@@ -494,27 +513,26 @@ def test_a_folder_written_from_python_resumes_on_the_command_line_and_back(tmp_p
     history = np.genfromtxt(out / "history.csv", delimiter=",", names=True)
     assert history["generation"].max() == 4
     # and back: Python continues the command line's run, as it continued Python's
-    again = rp.optimize("part2", course_npz, seed=3, out=out, resume=True,
+    again = py_optimize(course_npz, out, seed=3, resume=True,
                         ga={"generations": 5, "tolerance": 0.0}, refine_best=False)
-    assert again.cost <= first.cost
+    assert again.startswith("cost") and float(again.split()[1]) <= float(first.split()[1])
     assert np.genfromtxt(out / "history.csv", delimiter=",", names=True)[
         "generation"].max() == 5
     # the command line's rules, in Python's words
-    with pytest.raises(rp.InputError,
-                       match=r"^out: .* holds the files of an earlier run.*give force=True"):
-        rp.optimize("part2", course_npz, seed=3, out=out, ga=short, refine_best=False)
-    with pytest.raises(rp.InputError,
-                       match=r"^resume: .* holds another run.*resume=True continues"):
-        rp.optimize("part2", course_npz, seed=4, out=out, resume=True, ga=short,
-                    refine_best=False)
-    rp.optimize("part2", course_npz, seed=4, out=out, force=True, optimizer="cma",
-                ga=short, refine_best=False)
-    assert not (out / "checkpoint.json").exists()  # the GA's files went with --force
+    refused = py_optimize(course_npz, out, seed=3, **SHORT)
+    assert re.match(r"InputError: out: .* holds the files of an earlier run.*give force=True",
+                    refused), refused
+    refused = py_optimize(course_npz, out, seed=4, resume=True, **SHORT)
+    assert re.match(r"InputError: resume: .* holds another run.*resume=True continues",
+                    refused), refused
+    replaced = py_optimize(course_npz, out, seed=4, force=True, optimizer="cma", **SHORT)
+    assert replaced.startswith("cost"), replaced
+    assert not (out / "checkpoint.json").exists()  # the GA's files went with force
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "thesis.tex").write_text("precious\n")
-    with pytest.raises(rp.InputError, match="no manifest.json"):
-        rp.optimize("part2", course_npz, out=mine, force=True, ga=short, refine_best=False)
+    refused = py_optimize(course_npz, mine, force=True, **SHORT)
+    assert "no manifest.json" in refused, refused
     assert [p.name for p in mine.iterdir()] == ["thesis.tex"]
 
 
@@ -553,17 +571,14 @@ def test_python_keeps_a_held_folder_out_and_checks_a_resume_first(tmp_path, cour
         rp.optimize("part2", course_npz, out=out, resume=True, optimizer="cma", **short)
     empty = tmp_path / "empty"
     empty.mkdir()
-    with pytest.raises(rp.InputError, match="does not exist; run without --resume"):
+    with pytest.raises(rp.InputError, match="does not exist; run without resume=True"):
         rp.optimize("part2", course_npz, out=empty, resume=True, **short)
     assert list(empty.iterdir()) == []
 
 
 def test_a_folder_an_earlier_version_wrote_without_a_manifest_resumes(tmp_path, course_npz):
-    import robotprint as rp
-
     out = tmp_path / "old"
-    rp.optimize("part2", course_npz, seed=2, out=out, ga={"generations": 2, "tolerance": 0.0},
-                refine_best=False)
+    assert py_optimize(course_npz, out, seed=2, **SHORT).startswith("cost")
     (out / "manifest.json").unlink()  # as rp.optimize wrote it before it kept one
     proc = run("optimize", "part2", "--target", str(course_npz), "--out", str(out),
                "--seed", "2", "--generations", "3", "--tol", "0", "--no-refine", "--resume")
@@ -571,16 +586,19 @@ def test_a_folder_an_earlier_version_wrote_without_a_manifest_resumes(tmp_path, 
     assert "generation 2 of 3 done" in proc.stdout
     assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
     (out / "manifest.json").unlink()
-    with pytest.raises(rp.InputError, match="checkpoint"):  # another seed's checkpoint
-        rp.optimize("part2", course_npz, seed=5, out=out, resume=True, refine_best=False)
-    rp.optimize("part2", course_npz, seed=5, out=out, force=True, optimizer="cma",
-                ga={"generations": 2}, refine_best=False)
-    assert not (out / "checkpoint.json").exists()
-    (out / "manifest.json").unlink()
+    before = sorted(p.name for p in out.iterdir())
+    refused = py_optimize(course_npz, out, seed=5, resume=True, refine_best=False)
+    assert refused.startswith("InputError: checkpoint"), refused  # another seed's
+    # nothing removes files that no manifest lists, even robotprint's own names
+    refused = py_optimize(course_npz, out, seed=5, force=True, optimizer="cma", **SHORT)
+    assert "no manifest.json" in refused, refused
+    forced = run("optimize", "part2", "--target", str(course_npz), "--out", str(out),
+                 "--optimizer", "cma", "--force", *OPT_FAST)
+    assert forced.returncode == 2 and "no manifest.json" in forced.stderr
+    assert sorted(p.name for p in out.iterdir()) == before
     (out / "notes.txt").write_text("mine\n")  # not a file optimize writes: not adopted
-    with pytest.raises(rp.InputError, match="no manifest.json"):
-        rp.optimize("part2", course_npz, seed=5, out=out, force=True, refine_best=False)
-    assert (out / "notes.txt").read_text() == "mine\n"
+    refused = py_optimize(course_npz, out, seed=2, resume=True, **SHORT)
+    assert "no manifest.json" in refused, refused
 
 
 def test_a_missing_tool_is_not_called_a_write_failure(tmp_path):

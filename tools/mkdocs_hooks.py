@@ -11,6 +11,7 @@ from __future__ import annotations
 import re
 
 _REFERENCE_LIKE = re.compile(r"\[(\w+)\]\[(\w+)\]")
+_CODE_SPAN = re.compile(r"(`+).+?\1")  # `code` or ``code``, left as it is
 
 
 def on_page_markdown(markdown: str, **_: object) -> str:
@@ -21,8 +22,14 @@ def on_page_markdown(markdown: str, **_: object) -> str:
         if line.lstrip().startswith("```"):
             fenced = not fenced
         elif not fenced:
-            parts = line.split("`")
-            parts[::2] = [_REFERENCE_LIKE.sub(r"\\[\1\\]\\[\2\\]", p) for p in parts[::2]]
-            line = "`".join(parts)
+            pieces, last = [], 0
+            for span in _CODE_SPAN.finditer(line):
+                pieces += [_escaped(line[last:span.start()]), span.group(0)]
+                last = span.end()
+            line = "".join([*pieces, _escaped(line[last:])])
         lines.append(line)
     return "\n".join(lines) + ("\n" if markdown.endswith("\n") else "")
+
+
+def _escaped(text: str) -> str:
+    return _REFERENCE_LIKE.sub(r"\\[\1\\]\\[\2\\]", text)

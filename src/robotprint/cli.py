@@ -110,8 +110,10 @@ def _echo_summary(prefix: str, summary: dict) -> None:
 
 # ---- running the work: interruptible, with the output folder held ----------------------------
 def _work(task: Callable[[], Any], folder: Any = None,
-          interrupted: Callable[[], str] | None = None) -> Any:
+          interrupted: Callable[[], str] | None = None, writes: Path | None = None) -> Any:
     """Run ``task`` in a worker thread, holding ``folder`` (an OutputFolder) meanwhile.
+    ``writes``: the file the run writes when it has no folder (an error there is a
+    failure to write it, elsewhere to use something).
 
     The main thread only waits, so Ctrl-C is handled at once even while a compiled kernel
     runs for minutes: the folder's manifest is marked ``interrupted``, one line says what
@@ -163,9 +165,10 @@ def _work(task: Callable[[], Any], folder: Any = None,
             _fail(str(error))
         if isinstance(error, OSError):  # a full disk, a folder that went away, a tool
             where = f"'{error.filename}': " if error.filename else ""
-            inside = folder is not None and error.filename is not None and (
-                Path(os.fspath(error.filename)).resolve().is_relative_to(
-                    folder.path.resolve()))
+            path = Path(os.fspath(error.filename)).resolve() if error.filename else None
+            inside = path is not None and (
+                path.is_relative_to(folder.path.resolve()) if folder is not None else
+                writes is not None and path.parent == writes.resolve().parent)  # or its temp
             verb = "cannot write" if inside or error.filename is None else "cannot use"
             typer.echo(f"robotprint: error: {verb} {where}{error.strerror or error}",
                        err=True)
@@ -275,8 +278,9 @@ def simulate(
         if failed:
             _warn(f"{failed} droplets could not be integrated (a state that is not finite, "
                   "a landing too hot to follow on the bed, or with contact.capture = rest "
-                  "a droplet that sank through the bed: raise contact.stiffness); they are "
-                  "reported as 'integration failed'")
+                  "a droplet that sank through the bed: raise contact.stiffness, or "
+                  "contact.youngs_modulus for contact.law = hertz); they are reported as "
+                  "'integration failed'")
 
     _work(task, folder, lambda: f"simulate stopped; '{out}' holds no complete results")
     typer.echo(f"wrote {out}/")
@@ -357,7 +361,7 @@ def target(
         io.save_target(points, out, meta=meta)
         return points
 
-    points = _work(task, None, lambda: f"target stopped; '{out}' was not written")
+    points = _work(task, None, lambda: f"target stopped; '{out}' was not written", writes=out)
     typer.echo(f"wrote {out} ({points.shape[0]} droplets, {model} model)")
 
 

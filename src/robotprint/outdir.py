@@ -158,11 +158,11 @@ class OutputFolder:
     words : Words, optional
         How messages name ``out``, ``force`` and ``resume``: :data:`CLI` or :data:`API`.
     adopt : tuple of str, optional
-        The files this kind of run writes: a folder without a manifest that holds only
-        such files is taken as an earlier run of its kind that kept no manifest (as
-        ``rp.optimize`` did before it kept one), so ``force`` replaces it and ``resume``
-        continues it (whose run it is, the caller checks: for ``optimize``, the
-        checkpoint's identity).
+        The files this kind of run writes: with ``resume``, a folder without a manifest
+        that holds only such files is taken as an earlier run of its kind that kept no
+        manifest (as ``rp.optimize`` did before it kept one) and continued; whose run it
+        is, the caller checks (for ``optimize``, the checkpoint's identity). ``force``
+        never removes files that no manifest lists.
     """
 
     def __init__(self, path: Path, force: bool = False, resume: bool = False,
@@ -212,7 +212,8 @@ class OutputFolder:
         w = self.words
         entries = _entries(self.path)
         manifest = _read_manifest(self.path, w)
-        adopted = manifest is None and bool(entries) and self.adopt.issuperset(entries)
+        adopted = (self.resume and manifest is None and bool(entries)
+                   and self.adopt.issuperset(entries))
         if adopted:
             manifest = {"command": "an earlier run that kept no manifest", "status": "unknown",
                         "started": "?", "identity": None, "files": entries, "foreign": []}

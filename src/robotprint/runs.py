@@ -95,8 +95,9 @@ def write_simulation(
     if first.size and np.all(first == FAILED):  # before the comparison run: no use for it
         raise InputError("scenario: no droplet could be integrated (each state became "
                          "non-finite, too hot to follow on the bed, sank through the bed "
-                         "with contact.capture = rest (raise contact.stiffness), or took "
-                         "more than numerics.max_steps steps); nothing was written")
+                         "with contact.capture = rest (raise contact.stiffness, or "
+                         "contact.youngs_modulus for contact.law = hertz), or took more "
+                         "than numerics.max_steps steps); nothing was written")
     if compare and field and scenario.physics.electric != "off":
         results.append(simulate(scenario, field=False, record_interval=record,
                                 threads=threads))

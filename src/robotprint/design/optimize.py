@@ -49,7 +49,8 @@ from robotprint.progress import Progress
 OPTIMIZERS = ("ga", "cma", "de", "gradient", "hybrid")
 
 #: The files ``optimize`` writes into its folder (a folder of only these, without a
-#: manifest, is an earlier version's run: see :class:`robotprint.outdir.OutputFolder`).
+#: manifest, can be resumed as an earlier version's run: see
+#: :class:`robotprint.outdir.OutputFolder`).
 OUTPUTS = ("best.json", "top.csv", "history.csv", "first-stage.csv", "convergence.png",
            "pattern.png", "charges.png", "checkpoint.json")
 
@@ -143,13 +144,14 @@ def optimize(
         Folder for the files (see the module docstring); nothing is written without it.
         A new or empty folder is taken; one holding an earlier run's files (its
         ``manifest.json`` lists them) only with ``force`` or ``resume``; one another run
-        is writing into, or a non-empty one without a manifest, never. An
+        is writing into, or a non-empty one without a manifest (but for ``resume``, see
+        below), never. An
         :class:`~robotprint.outdir.OutputFolder` is one the caller already holds (the
         command line's): it is written into as it is.
     resume : bool
         Continue the same run (design, target, seed and optimizer) from
         ``out/checkpoint.json`` (GA, gradient and hybrid), also one that an earlier
-        version wrote without a manifest.
+        version wrote without a manifest (a folder of only :data:`OUTPUTS`).
     optimizer : {"ga", "cma", "de", "gradient", "hybrid"}
         ``gradient``: bounded quasi-Newton with exact gradients from several starts;
         ``hybrid``: the GA or CMA-ES on the scalar parameters, then the gradient on all
@@ -172,9 +174,7 @@ def optimize(
         What the target file records about how it was made (read from ``target`` when it
         is a path); a target made by another model than the design's gives a warning.
     force : bool
-        Replace the files of the earlier run in ``out`` (only those its manifest lists,
-        or, from an earlier version without a manifest, a folder of only ``optimize``'s
-        own files: :data:`OUTPUTS`).
+        Replace the files of the earlier run in ``out`` (only those its manifest lists).
 
     Returns
     -------
@@ -221,7 +221,11 @@ def optimize(
                               adopt=OUTPUTS)
         folder.check()
         if resume:  # before the folder is taken: a missing or foreign checkpoint is refused
-            resume_point(folder.path / "checkpoint.json", identity, design, optimizer)
+            try:
+                resume_point(folder.path / "checkpoint.json", identity, design, optimizer)
+            except InputError as exc:  # its messages name the command line's flags
+                raise InputError(str(exc).replace("--resume", "resume=True").replace(
+                    "--out", "out")) from None
     own_executor = not isinstance(executor, Executor)
     pool = make_executor(executor, workers, scheduler) if own_executor else executor
     try:

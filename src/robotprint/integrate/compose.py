@@ -244,8 +244,9 @@ def _dispatch(i: int, slot: SlotLaws, phase: str | None, target: str, args: str)
 def cache_folder() -> Path:
     """Where composed modules and their compiled code live.
 
-    ``ROBOTPRINT_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/robotprint`` or
-    ``~/.cache/robotprint``; a temporary folder if none of those can be written.
+    The folder ``kernels`` of ``$ROBOTPRINT_CACHE_DIR`` if set, else of
+    ``$XDG_CACHE_HOME/robotprint`` or ``~/.cache/robotprint``, or of ``robotprint-<uid>``
+    in the temporary directory if none of those can be written.
     """
     candidates = []
     if os.environ.get("ROBOTPRINT_CACHE_DIR"):
