@@ -212,11 +212,8 @@ class OutputFolder:
         w = self.words
         entries = _entries(self.path)
         manifest = _read_manifest(self.path, w)
-        adopted = (self.resume and manifest is None and bool(entries)
-                   and self.adopt.issuperset(entries))
-        if adopted:
-            manifest = {"command": "an earlier run that kept no manifest", "status": "unknown",
-                        "started": "?", "identity": None, "files": entries, "foreign": []}
+        if self.resume and manifest is None and entries and self.adopt.issuperset(entries):
+            return  # an earlier run of this kind that kept no manifest: the caller checks whose
         if manifest is None:
             if entries:
                 if self.resume:
@@ -231,8 +228,7 @@ class OutputFolder:
         earlier = (f"{manifest.get('command', 'an earlier run')} "
                    f"({manifest.get('status', '?')}, {manifest.get('started', '?')})")
         if self.resume:
-            if not adopted and (self.identity is None
-                                or manifest.get("identity") != self.identity):
+            if self.identity is None or manifest.get("identity") != self.identity:
                 raise InputError(f"{w.resume}: '{self.path}' holds another run "
                                  f"({earlier}); {w.resume}{w.on} continues only the same "
                                  "design, target, seed and optimizer")
