@@ -423,13 +423,15 @@ def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130 and time.time() - sent < 10
+    # one line says it was interrupted; before it, on a slow machine, the GA's progress
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("robotprint: interrupted: optimize stopped")
+    assert all(line.startswith("robotprint: GA: ") for line in lines[:-1]), lines
+    assert lines[-1].startswith("robotprint: interrupted: optimize stopped")
     generation = json.loads((out / "checkpoint.json").read_text())["generation"]
-    assert f"holds generation {generation} of 200" in lines[0]
+    assert f"holds generation {generation} of 200" in lines[-1]
     assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
     assert not (out / ".robotprint.lock").exists() and not (out / "best.json").exists()
-    command = shlex.split(lines[0].split("continue with: ")[1])
+    command = shlex.split(lines[-1].split("continue with: ")[1])
     assert command[0] == "robotprint" and command[-1] == "--resume"
     resumed = run(*command[1:], "--seed", "1")  # refused: another run
     assert resumed.returncode == 2 and "another run" in resumed.stderr
