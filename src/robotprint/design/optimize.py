@@ -228,13 +228,13 @@ def optimize(
                     "--out", "out")) from None
     own_executor = not isinstance(executor, Executor)
     pool = make_executor(executor, workers, scheduler) if own_executor else executor
-    try:
-        if folder is None or folder is out:  # nothing to hold, or the caller holds it
-            return _optimize(design, points, seed, out if folder is None else folder.path,
-                             resume, optimizer, progress, threads, pool, target_meta or {})
-        return _held(folder, lambda: _optimize(design, points, seed, folder.path, resume,
-                                               optimizer, progress, threads, pool,
-                                               target_meta or {}))
+
+    def run() -> OptimizeResult:
+        return _optimize(design, points, seed, None if folder is None else folder.path,
+                         resume, optimizer, progress, threads, pool, target_meta or {})
+
+    try:  # a folder of its own is held meanwhile; none, or the caller's, is not
+        return run() if folder is None or folder is out else _held(folder, run)
     finally:
         if own_executor:
             pool.close()
