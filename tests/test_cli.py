@@ -445,6 +445,42 @@ def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path
                             f"{generation} of 200 done")
 
 
+def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatch):
+    """The Ctrl-C line names the checkpoint the folder keeps: a worker thread finishing a
+    write after the interrupt (as a GA generation may) leaves the file as it was and no
+    temporary file, while the interrupted thread's own writes (the manifest) still land.
+    The CLI test above once saw the checkpoint move on after its line was written."""
+    import threading
+
+    from robotprint import atomic
+
+    monkeypatch.setattr(atomic, "_frozen_by", None)  # undone after the test
+    path = tmp_path / "checkpoint.json"
+    atomic.write_text(path, "generation 5")
+    writing, frozen, outcome = threading.Event(), threading.Event(), {}
+
+    def worker() -> None:
+        try:
+            with atomic.atomic_path(path) as tmp:
+                tmp.write_text("generation 6", encoding="utf-8")
+                writing.set()
+                frozen.wait(10)
+        except atomic.FrozenError as exc:
+            outcome["error"] = str(exc)
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    assert writing.wait(10)
+    atomic.freeze()
+    frozen.set()
+    thread.join(10)
+    assert "is not written: the process is stopping" in outcome["error"]
+    assert path.read_text() == "generation 5"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.json"]
+    atomic.write_text(tmp_path / "manifest.json", "interrupted")  # this thread's
+    assert (tmp_path / "manifest.json").read_text() == "interrupted"
+
+
 def test_ctrl_c_at_the_terminal_stops_the_worker_processes_too(tmp_path, course_npz):
     """A terminal sends SIGINT to the whole process group: the pool's workers must not
     outlive the run, and nothing may be printed after the one line."""

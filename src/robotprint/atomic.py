@@ -2,6 +2,10 @@
 
 A reader (or a resumed run) therefore sees either the old file or the whole new one,
 never half of it.
+
+A process about to end on Ctrl-C calls :func:`freeze` first: from then on only its own
+thread's writes land, so what the files hold when it says where to resume is what they
+hold after it ends, even while a worker thread is still finishing a write.
 """
 
 from __future__ import annotations
@@ -9,9 +13,38 @@ from __future__ import annotations
 import contextlib
 import os
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
+
+#: Held for each rename onto a final path, and by :func:`freeze` to keep the others out.
+_RENAMES = threading.Lock()
+#: The thread that called :func:`freeze` (the only one whose writes still land), or None.
+_frozen_by: int | None = None
+
+
+class FrozenError(RuntimeError):
+    """A write attempted by another thread after :func:`freeze`; its file is unchanged."""
+
+
+def freeze() -> None:
+    """From now on, land only the calling thread's writes: another thread's write removes
+    its temporary file and raises :class:`FrozenError`, leaving the final file as it was.
+
+    For a process that is about to end (the command line on Ctrl-C): it waits for a rename
+    under way and is not undone.
+    """
+    global _frozen_by
+    with _RENAMES:
+        _frozen_by = threading.get_ident()
+
+
+def _land(tmp: Path, final: Path) -> None:
+    with _RENAMES:
+        if _frozen_by is not None and _frozen_by != threading.get_ident():
+            raise FrozenError(f"'{final}' is not written: the process is stopping")
+        os.replace(tmp, final)
 
 
 @contextlib.contextmanager
@@ -41,7 +74,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
     try:
         yield tmp_path
-        os.replace(tmp_path, final)
+        _land(tmp_path, final)
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()

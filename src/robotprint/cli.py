@@ -30,7 +30,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from robotprint import __version__
+from robotprint import __version__, atomic
 from robotprint.errors import InputError
 from robotprint.outdir import OutputFolder, command_line
 from robotprint.scenario import check_memory, design_names, load_scenario, preset_names
@@ -139,6 +139,8 @@ def _work(task: Callable[[], Any], folder: Any = None,
         while worker.is_alive():
             worker.join(0.1)
     except KeyboardInterrupt:
+        # the worker may be writing a checkpoint: the line below names the one kept
+        atomic.freeze()
         detail = ""
         try:
             detail = interrupted() if interrupted is not None else ""
