@@ -601,10 +601,23 @@ def test_python_keeps_a_held_folder_out_and_checks_a_resume_first(tmp_path, cour
     assert not (out / ".robotprint.lock").exists()
     # a resume is checked before the folder is taken: the manifest keeps its record
     before = (out / "manifest.json").read_text()
-    (out / "checkpoint.json").write_text("{broken")
-    with pytest.raises(rp.InputError, match="checkpoint"):
+    # ... and refused in the Python arguments' words, not the command line's flags
+    checkpoint = out / "checkpoint.json"
+    for broken, words in ((b"{broken", "is not a valid checkpoint .*run without resume=True"),
+                          (b"\xff\xfe", "binary data.*run without resume=True"),
+                          (b'{"digest": "another"}',
+                           "made for another design.*run without resume=True")):
+        checkpoint.write_bytes(broken)
+        with pytest.raises(rp.InputError, match=words) as refused:
+            rp.optimize("part2", course_npz, out=out, resume=True, **short)
+        assert "--" not in str(refused.value)
+        assert (out / "manifest.json").read_text() == before
+    checkpoint.unlink()
+    checkpoint.mkdir()
+    with pytest.raises(rp.InputError, match="is a folder.*choose another out$"):
         rp.optimize("part2", course_npz, out=out, resume=True, **short)
-    assert (out / "manifest.json").read_text() == before
+    checkpoint.rmdir()
+    checkpoint.write_text("{broken")
     with pytest.raises(rp.InputError, match="only the GA, the gradient optimizer and the hybrid"):
         rp.optimize("part2", course_npz, out=out, resume=True, optimizer="cma", **short)
     empty = tmp_path / "empty"

@@ -286,6 +286,11 @@ def test_an_interrupted_gradient_run_resumes_to_the_same_best(tmp_path, monkeypa
     # another seed's run is refused
     with pytest.raises(rp.InputError, match="holds another run"):
         rp.optimize(design, target, optimizer="gradient", seed=6, out=out, resume=True)
+    # a checkpoint that does not add up is refused in the Python arguments' words
+    held = json.loads((out / "checkpoint.json").read_text())
+    (out / "checkpoint.json").write_text(json.dumps({**held, "evaluations": -1}))
+    with pytest.raises(rp.InputError, match="evaluations do not add up.*without resume=True$"):
+        rp.optimize(design, target, optimizer="gradient", seed=5, out=out, resume=True)
 
 
 @pytest.mark.parametrize("parameters, words", [

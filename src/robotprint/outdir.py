@@ -53,6 +53,11 @@ class Words(NamedTuple):
     resume: str
     on: str
 
+    def given(self, name: str) -> str:
+        """The flag or argument ``name`` (``"force"``, ``"resume"``) as given:
+        ``--resume`` or ``resume=True``."""
+        return f"{getattr(self, name)}{self.on}"
+
 
 #: The command line's flags and the Python arguments of :func:`robotprint.optimize`.
 CLI = Words("--out", "--force", "--resume", "")
@@ -171,8 +176,8 @@ class OutputFolder:
         self.words = words
         self.adopt = frozenset(adopt)
         if force and resume:
-            raise InputError(f"{words.force}: give {words.force}{words.on} (start afresh) "
-                             f"or {words.resume}{words.on} (continue), not both")
+            raise InputError(f"{words.force}: give {words.given('force')} (start afresh) "
+                             f"or {words.given('resume')} (continue), not both")
         self.path = Path(path)
         self.force, self.resume, self.identity = force, resume, identity
         self.command = command_line() if command is None else command
@@ -197,7 +202,7 @@ class OutputFolder:
         if not self.path.exists():
             if self.resume:
                 raise InputError(f"{w.resume}: '{self.path}' does not exist; there "
-                                 f"is nothing to continue (run without {w.resume}{w.on})")
+                                 f"is nothing to continue (run without {w.given('resume')})")
             return
         owner = _lock_owner(self.path)
         if owner is not None:
@@ -230,14 +235,14 @@ class OutputFolder:
         if self.resume:
             if self.identity is None or manifest.get("identity") != self.identity:
                 raise InputError(f"{w.resume}: '{self.path}' holds another run "
-                                 f"({earlier}); {w.resume}{w.on} continues only the same "
+                                 f"({earlier}); {w.given('resume')} continues only the same "
                                  "design, target, seed and optimizer")
             self.foreign = [e for e in manifest.get("foreign", []) if e in entries]
             return
         if not self.force:
             raise InputError(
                 f"{w.out}: '{self.path}' holds the files of an earlier run: {earlier}; "
-                f"give {w.force}{w.on} to replace them, or choose another folder")
+                f"give {w.given('force')} to replace them, or choose another folder")
         foreign = set(manifest.get("foreign", []))
         if manifest.get("status") == "complete":
             listed = {str(f) for f in manifest.get("files", [])} | {MANIFEST}

@@ -35,6 +35,7 @@ import numpy as np
 from robotprint import atomic
 from robotprint.design.problem import Problem
 from robotprint.errors import InputError
+from robotprint.outdir import CLI, Words
 
 HISTORY_COLUMNS = ("generation", "best", "mean_parents", "mean_population", "evaluations",
                    "pruned", "wall_time")
@@ -70,7 +71,8 @@ class GAState:
     @classmethod
     def from_json(cls, text: str, digest: str, size: int | None = None,
                   dims: int | None = None, where: str = "checkpoint",
-                  bounds: tuple[np.ndarray, np.ndarray] | None = None) -> GAState:
+                  bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                  words: Words = CLI) -> GAState:
         """Read and check a checkpoint's text.
 
         Parameters
@@ -84,6 +86,8 @@ class GAState:
             How to name the checkpoint in messages (its path).
         bounds : (lower (d,), upper (d,)), optional
             The design's bounds: every string and the search box must lie within them.
+        words : Words, optional
+            How messages name ``resume`` (the command line's flag, or the Python argument).
 
         Raises
         ------
@@ -92,7 +96,8 @@ class GAState:
             fields, another design's checkpoint.
         """
         def refuse(what: str) -> InputError:
-            return InputError(f"checkpoint: {where} {what}; remove it or run without --resume")
+            return InputError(f"checkpoint: {where} {what}; remove it or run without "
+                              f"{words.given('resume')}")
 
         def no_constants(name: str) -> float:
             raise ValueError(f"{name} is not allowed")
@@ -104,8 +109,7 @@ class GAState:
         if not isinstance(data, dict):
             raise refuse("is not a valid checkpoint (not a JSON object)")
         if data.get("digest") != digest:
-            raise InputError(f"checkpoint: {where} was made for another design, target or "
-                             "seed; remove it or run without --resume")
+            raise refuse("was made for another design, target or seed")
         try:
             state = cls._checked(data, size, dims, bounds)
         except (KeyError, TypeError, ValueError) as exc:
@@ -188,8 +192,10 @@ def _json_safe(value: Any) -> Any:
 
 def read_checkpoint(path: str | Path, digest: str, size: int | None = None,
                     dims: int | None = None,
-                    bounds: tuple[np.ndarray, np.ndarray] | None = None) -> GAState:
-    """Read a GA checkpoint file and check it (see :meth:`GAState.from_json`).
+                    bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                    words: Words = CLI) -> GAState:
+    """Read a GA checkpoint file and check it (see :meth:`GAState.from_json`; ``words``
+    name ``out`` and ``resume`` in messages).
 
     Raises
     ------
@@ -197,12 +203,13 @@ def read_checkpoint(path: str | Path, digest: str, size: int | None = None,
         Missing, a folder, not UTF-8 text, or anything :meth:`GAState.from_json` refuses.
     """
     path = Path(path)
-    return GAState.from_json(checkpoint_text(path), digest, size, dims, where=f"'{path}'",
-                             bounds=bounds)
+    return GAState.from_json(checkpoint_text(path, words), digest, size, dims,
+                             where=f"'{path}'", bounds=bounds, words=words)
 
 
-def checkpoint_text(path: Path) -> str:
-    """The text of a checkpoint file (of any optimizer).
+def checkpoint_text(path: Path, words: Words = CLI) -> str:
+    """The text of a checkpoint file (of any optimizer); ``words`` name ``out`` and
+    ``resume`` in messages.
 
     Raises
     ------
@@ -211,17 +218,18 @@ def checkpoint_text(path: Path) -> str:
     """
     if path.is_dir():
         raise InputError(f"checkpoint: '{path}' is a folder, not a checkpoint file; remove "
-                         "it or choose another --out")
+                         f"it or choose another {words.out}")
     try:
         return path.read_bytes().decode("utf-8")
     except FileNotFoundError:
-        raise InputError(f"checkpoint: '{path}' does not exist; run without --resume "
-                         "to start afresh") from None
+        raise InputError(f"checkpoint: '{path}' does not exist; run without "
+                         f"{words.given('resume')} to start afresh") from None
     except OSError as exc:
         raise InputError(f"checkpoint: cannot read '{path}': {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise InputError(f"checkpoint: '{path}' is not a valid checkpoint (binary data, "
-                         "not JSON text); remove it or run without --resume") from None
+                         f"not JSON text); remove it or run without {words.given('resume')}"
+                         ) from None
 
 
 @dataclass

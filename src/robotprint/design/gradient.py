@@ -38,6 +38,7 @@ from robotprint.design.problem import Problem
 from robotprint.design.sensitivity import Derivatives
 from robotprint.design.space import Design, DesignSpace
 from robotprint.errors import InputError
+from robotprint.outdir import CLI, Words
 
 GRADIENT_COLUMNS = ("evaluation", "start", "iteration", "pi", "best", "objective",
                     "wall_time")
@@ -347,8 +348,10 @@ def total_charge(space: DesignSpace, x: np.ndarray) -> float | None:
 
 # ---- checkpoints ---------------------------------------------------------------------------
 def read_gradient_checkpoint(path: str | Path, digest: str,
-                             starts: np.ndarray | None = None) -> _State:
-    """Read and check a gradient checkpoint.
+                             starts: np.ndarray | None = None,
+                             words: Words = CLI) -> _State:
+    """Read and check a gradient checkpoint (``words`` name ``out`` and ``resume`` in
+    messages).
 
     Raises
     ------
@@ -356,16 +359,16 @@ def read_gradient_checkpoint(path: str | Path, digest: str,
         Missing, unreadable, not valid JSON, another run's, or inconsistent.
     """
     path = Path(path)
-    data = _read_json(path)
+    data = _read_json(path, words)
 
     def refuse(what: str) -> InputError:
-        return InputError(f"checkpoint: '{path}' {what}; remove it or run without --resume")
+        return InputError(f"checkpoint: '{path}' {what}; remove it or run without "
+                          f"{words.given('resume')}")
 
     if data.get("kind") != "gradient":
         raise refuse("is not a gradient checkpoint")
     if data.get("digest") != digest:
-        raise InputError(f"checkpoint: '{path}' was made for another design, target, seed "
-                         "or optimizer; remove it or run without --resume")
+        raise refuse("was made for another design, target, seed or optimizer")
     try:
         planned = np.array(data["starts"], dtype=float)
         if planned.ndim != 2 or not np.isfinite(planned).all():
@@ -406,8 +409,8 @@ def _number(value: Any) -> float:
     return float(value)
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    text = checkpoint_text(path)
+def _read_json(path: Path, words: Words) -> dict[str, Any]:
+    text = checkpoint_text(path, words)
 
     def no_constants(name: str) -> float:
         raise ValueError(f"{name} is not allowed")
@@ -416,10 +419,10 @@ def _read_json(path: Path) -> dict[str, Any]:
         data = json.loads(text, parse_constant=no_constants)
     except ValueError as exc:
         raise InputError(f"checkpoint: '{path}' is not a valid checkpoint ({exc}); remove "
-                         "it or run without --resume") from None
+                         f"it or run without {words.given('resume')}") from None
     if not isinstance(data, dict):
         raise InputError(f"checkpoint: '{path}' is not a valid checkpoint (not a JSON "
-                         "object); remove it or run without --resume")
+                         f"object); remove it or run without {words.given('resume')}")
     return data
 
 
@@ -436,20 +439,21 @@ def checkpoint_kind(path: str | Path) -> str | None:
 
 
 def describe_checkpoint(path: str | Path, digest: str, design: Design,
-                        optimizer: str) -> str:
-    """One line on where a resumed gradient or hybrid run continues (checks the file)."""
+                        optimizer: str, words: Words = CLI) -> str:
+    """One line on where a resumed gradient or hybrid run continues (checks the file;
+    ``words`` name ``out`` and ``resume`` in its messages)."""
     path = Path(path)
     if optimizer == "hybrid" and checkpoint_kind(path) == "ga":
         scalars = design.space.scalar_columns.size
         state = read_checkpoint(path, stage_digest(digest, "first"),
-                                design.spec.ga.population, scalars)
+                                design.spec.ga.population, scalars, words=words)
         ga = design.spec.ga
         ended = state.generation >= ga.generations or state.costs[0] < ga.tolerance
         return (f"resuming from {path}: the first stage's generation {state.generation} of "
                 f"{ga.generations} done (best Pi {state.costs[0]:.3e}); "
                 + ("its GA had ended: continuing with the gradient" if ended
                    else f"continuing with generation {state.generation + 1}"))
-    state = read_gradient_checkpoint(path, digest)
+    state = read_gradient_checkpoint(path, digest, words=words)
     best = min((s.cost_after for s in state.done), default=np.inf)
     return (f"resuming from {path}: {len(state.done)} of {state.starts.shape[0]} gradient "
             f"starts done ({state.evaluations} evaluations, best Pi {best:.3e}); continuing "

@@ -41,7 +41,7 @@ from robotprint.design.refine import Refinement, distinct, refine
 from robotprint.design.space import Design, load_design
 from robotprint.errors import InputError
 from robotprint.io import json_safe, load_target, read_target_meta
-from robotprint.outdir import API, OutputFolder
+from robotprint.outdir import API, CLI, OutputFolder, Words
 from robotprint.parallel import Distributed, Executor, make_executor
 from robotprint.progress import Progress
 
@@ -221,11 +221,7 @@ def optimize(
                               adopt=OUTPUTS)
         folder.check()
         if resume:  # before the folder is taken: a missing or foreign checkpoint is refused
-            try:
-                resume_point(folder.path / "checkpoint.json", identity, design, optimizer)
-            except InputError as exc:  # its messages name the command line's flags
-                raise InputError(str(exc).replace("--resume", "resume=True").replace(
-                    "--out", "out")) from None
+            resume_point(folder.path / "checkpoint.json", identity, design, optimizer, API)
     own_executor = not isinstance(executor, Executor)
     pool = make_executor(executor, workers, scheduler) if own_executor else executor
 
@@ -240,10 +236,11 @@ def optimize(
             pool.close()
 
 
-def resume_point(checkpoint: Path, identity: str, design: Design,
-                 optimizer: str) -> GAState | str:
+def resume_point(checkpoint: Path, identity: str, design: Design, optimizer: str,
+                 words: Words = CLI) -> GAState | str:
     """Check the checkpoint a run resumes from: the GA's state, or for the gradient and
-    the hybrid one line on where they continue.
+    the hybrid one line on where they continue. ``words`` name ``out`` and ``resume`` in
+    its messages (the command line's flags or the Python arguments).
 
     Raises
     ------
@@ -253,10 +250,10 @@ def resume_point(checkpoint: Path, identity: str, design: Design,
     if optimizer == "ga":
         ga = design.spec.ga
         return read_checkpoint(checkpoint, identity, ga.population, design.space.size,
-                               (design.space.lower, design.space.upper))
+                               (design.space.lower, design.space.upper), words)
     from robotprint.design.gradient import describe_checkpoint
 
-    return describe_checkpoint(checkpoint, identity, design, optimizer)
+    return describe_checkpoint(checkpoint, identity, design, optimizer, words)
 
 
 def _held(folder: OutputFolder, task: Callable[[], OptimizeResult]) -> OptimizeResult:
