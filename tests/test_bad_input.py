@@ -62,6 +62,8 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "junk.mat").write_bytes(b"MATLAB 5.0 but not really" + bytes(range(256)))
     (tmp_path / "target.txt").write_text("1 2 3\n")
     (tmp_path / "targetdir.mat").mkdir()
+    (tmp_path / "taken" / "best.json").mkdir(parents=True)  # folders where files go
+    (tmp_path / "taken" / "result.npz").mkdir()
     import scipy.io
 
     scipy.io.savemat(tmp_path / "complex.mat", {"ri": points.T * (1 + 1j)})
@@ -170,6 +172,9 @@ CASES = [
     (SIM + ["--bogus"], "--bogus"),
     (["simulate", "assignment", "--out", "a-file/below"], "--out"),
     (["simulate", "assignment", "--out", "a-file"], "--out"),
+    (["simulate", "assignment", "--out", "taken"], "result.npz' is a folder, where this run"),
+    (["optimize", "part2", "--target", "target.npz", "--out", "taken"],
+     "best.json' is a folder, where this run"),
     (["simulate", "latin1.toml", "--out", "o"], "not UTF-8"),
     (["simulate", "binary.toml", "--out", "o"], "binary"),
     (["simulate", "broken.toml", "--out", "o"], "not valid TOML"),

@@ -620,6 +620,14 @@ def test_python_keeps_a_held_folder_out_and_checks_a_resume_first(tmp_path, cour
     checkpoint.write_text("{broken")
     with pytest.raises(rp.InputError, match="only the GA, the gradient optimizer and the hybrid"):
         rp.optimize("part2", course_npz, out=out, resume=True, optimizer="cma", **short)
+    with pytest.raises(rp.InputError, match="^force: give out"):
+        rp.optimize("part2", course_npz, force=True, **short)
+    # a folder where the run writes a file is refused before the run, not at its end
+    taken = tmp_path / "taken"
+    (taken / "best.json").mkdir(parents=True)
+    with pytest.raises(rp.InputError, match="best.json' is a folder.*choose another out$"):
+        rp.optimize("part2", course_npz, out=taken, **short)
+    assert sorted(p.name for p in taken.iterdir()) == ["best.json"]
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(rp.InputError, match="does not exist; run without resume=True"):

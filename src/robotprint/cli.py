@@ -87,14 +87,6 @@ def _check_seed(seed: int) -> None:
         raise InputError(f"--seed: must be a whole number in [0, {MAX_SEED}] (got {seed})")
 
 
-def _check_outputs(out: Path, names: tuple[str, ...]) -> None:
-    """Refuse a folder where a file this run writes is taken by a folder."""
-    for name in names:
-        if (out / name).exists() and not (out / name).is_file():
-            raise InputError(f"--out: '{out / name}' is a folder, where this run writes a "
-                             "file; remove it or choose another --out")
-
-
 def _echo_summary(prefix: str, summary: dict) -> None:
     outcomes = ", ".join(f"{v} {k}" for k, v in summary["outcomes"].items())
     landed = ("none landed, so no mean flight time or spread"
@@ -209,9 +201,9 @@ def _stop_children() -> None:
 def _folder(out: Path, force: bool = False, resume: bool = False,
             identity: str | None = None, outputs: tuple[str, ...] = (),
             adopt: tuple[str, ...] = ()) -> Any:
-    folder = OutputFolder(out, force=force, resume=resume, identity=identity, adopt=adopt)
+    folder = OutputFolder(out, force=force, resume=resume, identity=identity, adopt=adopt,
+                          outputs=outputs)
     folder.check()
-    _check_outputs(out, outputs)
     return folder
 
 

@@ -168,13 +168,18 @@ class OutputFolder:
         manifest (as ``rp.optimize`` did before it kept one) and continued; whose run it
         is, the caller checks (for ``optimize``, the checkpoint's identity). ``force``
         never removes files that no manifest lists.
+    outputs : tuple of str, optional
+        The files this run writes: a folder in the place of one is refused before the
+        run starts, not when it writes its results.
     """
 
     def __init__(self, path: Path, force: bool = False, resume: bool = False,
                  identity: str | None = None, command: str | None = None,
-                 words: Words = CLI, adopt: tuple[str, ...] = ()) -> None:
+                 words: Words = CLI, adopt: tuple[str, ...] = (),
+                 outputs: tuple[str, ...] = ()) -> None:
         self.words = words
         self.adopt = frozenset(adopt)
+        self.outputs = tuple(outputs)
         if force and resume:
             raise InputError(f"{words.force}: give {words.given('force')} (start afresh) "
                              f"or {words.given('resume')} (continue), not both")
@@ -194,8 +199,8 @@ class OutputFolder:
         Raises
         ------
         InputError
-            Not a folder, locked by a live run, or holding files of another run (see
-            the module docstring).
+            Not a folder, locked by a live run, holding files of another run (see
+            the module docstring), or a folder where the run writes a file.
         """
         w = self.words
         check_folder_path(self.path, w)
@@ -211,6 +216,10 @@ class OutputFolder:
                 f"{' on ' + owner['host'] if owner.get('host') else ''}) is writing into "
                 f"'{self.path}'; wait for it to end or choose another folder (remove "
                 f"'{self.path / LOCK}' only if no run is writing there)")
+        for name in self.outputs:
+            if (self.path / name).exists() and not (self.path / name).is_file():
+                raise InputError(f"{w.out}: '{self.path / name}' is a folder, where this run "
+                                 f"writes a file; remove it or choose another {w.out}")
         self._plan()
 
     def _plan(self) -> None:

@@ -174,7 +174,8 @@ def optimize(
         What the target file records about how it was made (read from ``target`` when it
         is a path); a target made by another model than the design's gives a warning.
     force : bool
-        Replace the files of the earlier run in ``out`` (only those its manifest lists).
+        Replace the files of the earlier run in ``out`` (only those its manifest lists);
+        needs ``out``.
 
     Returns
     -------
@@ -208,6 +209,8 @@ def optimize(
         raise InputError(f"optimizer: '{optimizer}' is not {' | '.join(OPTIMIZERS)}")
     if resume and out is None:
         raise InputError("resume: give out, the folder of the run to continue")
+    if force and out is None:
+        raise InputError("force: give out, the folder whose earlier run to replace")
     if resume and optimizer not in RESUMABLE:
         raise InputError(f"resume: {NOT_RESUMABLE} (optimizer '{optimizer}' keeps none)")
     if isinstance(out, OutputFolder) and not out.locked:
@@ -218,7 +221,7 @@ def optimize(
         folder = OutputFolder(Path(out), force=force, resume=resume, identity=identity,
                               command=f"robotprint.optimize({design.spec.name!r}, seed={seed}, "
                               f"optimizer={optimizer!r}) from Python", words=API,
-                              adopt=OUTPUTS)
+                              adopt=OUTPUTS, outputs=OUTPUTS)
         folder.check()
         if resume:  # before the folder is taken: a missing or foreign checkpoint is refused
             resume_point(folder.path / "checkpoint.json", identity, design, optimizer, API)
