@@ -447,14 +447,16 @@ def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path
 
 def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatch):
     """The Ctrl-C line names the checkpoint the folder keeps: a worker thread finishing a
-    write after the interrupt (as a GA generation may) leaves the file as it was and no
-    temporary file, while the interrupted thread's own writes (the manifest) still land.
-    The CLI test above once saw the checkpoint move on after its line was written."""
+    write after the interrupt (as a GA generation may) leaves the file as it was, and its
+    temporary file goes at once, while the interrupted thread's own writes (the manifest)
+    still land. The CLI test above once saw the checkpoint move on after its line was
+    written."""
     import threading
 
     from robotprint import atomic
 
     monkeypatch.setattr(atomic, "_frozen_by", None)  # undone after the test
+    monkeypatch.setattr(atomic, "_in_flight", {})
     path = tmp_path / "checkpoint.json"
     atomic.write_text(path, "generation 5")
     writing, frozen, outcome = threading.Event(), threading.Event(), {}
@@ -471,8 +473,10 @@ def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatc
     thread = threading.Thread(target=worker)
     thread.start()
     assert writing.wait(10)
+    assert len(list(tmp_path.glob(".checkpoint.json.*"))) == 1  # the worker's, half done
     atomic.freeze()
-    frozen.set()
+    assert not list(tmp_path.glob(".checkpoint.json.*"))  # removed at once: none is left
+    frozen.set()                                          # if the process ends now
     thread.join(10)
     assert "is not written: the process is stopping" in outcome["error"]
     assert path.read_text() == "generation 5"

@@ -22,6 +22,8 @@ from typing import IO
 _RENAMES = threading.Lock()
 #: The thread that called :func:`freeze` (the only one whose writes still land), or None.
 _frozen_by: int | None = None
+#: Temporary files being written, and the thread writing each.
+_in_flight: dict[Path, int] = {}
 
 
 class FrozenError(RuntimeError):
@@ -29,8 +31,10 @@ class FrozenError(RuntimeError):
 
 
 def freeze() -> None:
-    """From now on, land only the calling thread's writes: another thread's write removes
-    its temporary file and raises :class:`FrozenError`, leaving the final file as it was.
+    """From now on, land only the calling thread's writes: another thread's write raises
+    :class:`FrozenError` when it would land, leaving the final file as it was. The other
+    threads' temporary files are removed now, so a process that ends at once leaves none
+    (unless a writer makes its file again before it is refused).
 
     For a process that is about to end (the command line on Ctrl-C): it waits for a rename
     under way and is not undone.
@@ -38,6 +42,10 @@ def freeze() -> None:
     global _frozen_by
     with _RENAMES:
         _frozen_by = threading.get_ident()
+        for tmp, writer in list(_in_flight.items()):
+            if writer != _frozen_by:
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
 
 
 def _land(tmp: Path, final: Path) -> None:
@@ -69,10 +77,12 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
         raise OSError(exc.errno, exc.strerror, str(final)) from None
     os.close(fd)
     tmp_path = Path(tmp)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
+    with _RENAMES:
+        _in_flight[tmp_path] = threading.get_ident()
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
         yield tmp_path
         _land(tmp_path, final)
     except BaseException as exc:
@@ -81,6 +91,9 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
         if isinstance(exc, OSError) and exc.filename == str(tmp_path):
             raise OSError(exc.errno, exc.strerror, str(final)) from None
         raise
+    finally:
+        with _RENAMES:
+            _in_flight.pop(tmp_path, None)
 
 
 def write_text(path: str | os.PathLike[str], text: str) -> None:
