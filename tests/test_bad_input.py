@@ -62,8 +62,10 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "junk.mat").write_bytes(b"MATLAB 5.0 but not really" + bytes(range(256)))
     (tmp_path / "target.txt").write_text("1 2 3\n")
     (tmp_path / "targetdir.mat").mkdir()
-    (tmp_path / "taken" / "best.json").mkdir(parents=True)  # folders where files go
-    (tmp_path / "taken" / "result.npz").mkdir()
+    (tmp_path / "taken" / "best.json").mkdir(parents=True)  # an earlier run's folder, with
+    (tmp_path / "taken" / "result.npz").mkdir()              # folders where files go
+    (tmp_path / "taken" / "manifest.json").write_text(
+        json.dumps({"status": "complete", "files": [], "identity": None}))
     import scipy.io
 
     scipy.io.savemat(tmp_path / "complex.mat", {"ri": points.T * (1 + 1j)})
@@ -172,8 +174,10 @@ CASES = [
     (SIM + ["--bogus"], "--bogus"),
     (["simulate", "assignment", "--out", "a-file/below"], "--out"),
     (["simulate", "assignment", "--out", "a-file"], "--out"),
-    (["simulate", "assignment", "--out", "taken"], "result.npz' is a folder, where this run"),
-    (["optimize", "part2", "--target", "target.npz", "--out", "taken"],
+    (["simulate", "assignment", "--out", "taken"], "give --force to replace them"),
+    (["simulate", "assignment", "--out", "taken", "--force"],
+     "result.npz' is a folder, where this run"),
+    (["optimize", "part2", "--target", "target.npz", "--out", "taken", "--force"],
      "best.json' is a folder, where this run"),
     (["simulate", "latin1.toml", "--out", "o"], "not UTF-8"),
     (["simulate", "binary.toml", "--out", "o"], "binary"),

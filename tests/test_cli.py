@@ -431,6 +431,7 @@ def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path
     assert f"holds generation {generation} of 200" in lines[-1]
     assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
     assert not (out / ".robotprint.lock").exists() and not (out / "best.json").exists()
+    assert not list(out.glob(".*"))  # no temporary file of a write under way
     command = shlex.split(lines[-1].split("continue with: ")[1])
     assert command[0] == "robotprint" and command[-1] == "--resume"
     resumed = run(*command[1:], "--seed", "1")  # refused: another run
@@ -447,10 +448,11 @@ def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path
 
 def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatch):
     """The Ctrl-C line names the checkpoint the folder keeps: a worker thread finishing a
-    write after the interrupt (as a GA generation may) leaves the file as it was, and its
-    temporary file goes at once, while the interrupted thread's own writes (the manifest)
-    still land. The CLI test above once saw the checkpoint move on after its line was
-    written."""
+    write after the interrupt (as a GA generation may) leaves the file as it was, its
+    temporary file goes at once, a write it starts after makes no file, and a second
+    freeze removes a temporary file the writer made again by name; the interrupted
+    thread's own writes (the manifest) still land. The CLI test above once saw the
+    checkpoint move on after its line was written."""
     import threading
 
     from robotprint import atomic
@@ -459,7 +461,8 @@ def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatc
     monkeypatch.setattr(atomic, "_in_flight", {})
     path = tmp_path / "checkpoint.json"
     atomic.write_text(path, "generation 5")
-    writing, frozen, outcome = threading.Event(), threading.Event(), {}
+    writing, frozen, rewritten, ending = (threading.Event() for _ in range(4))
+    errors = []
 
     def worker() -> None:
         try:
@@ -467,18 +470,34 @@ def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatc
                 tmp.write_text("generation 6", encoding="utf-8")
                 writing.set()
                 frozen.wait(10)
+                tmp.write_text("generation 6", encoding="utf-8")  # by name: made anew
+                rewritten.set()
+                ending.wait(10)
         except atomic.FrozenError as exc:
-            outcome["error"] = str(exc)
+            errors.append(str(exc))
+        try:
+            atomic.write_text(tmp_path / "history.csv", "a later write")
+        except atomic.FrozenError as exc:
+            errors.append(str(exc))
+
+    def temporaries() -> list[str]:
+        return sorted(p.name for p in tmp_path.glob(".*"))
 
     thread = threading.Thread(target=worker)
     thread.start()
     assert writing.wait(10)
-    assert len(list(tmp_path.glob(".checkpoint.json.*"))) == 1  # the worker's, half done
+    assert len(temporaries()) == 1  # the worker's, half done
     atomic.freeze()
-    assert not list(tmp_path.glob(".checkpoint.json.*"))  # removed at once: none is left
-    frozen.set()                                          # if the process ends now
+    assert temporaries() == []  # removed at once: none is left if the process ends now
+    frozen.set()
+    assert rewritten.wait(10)
+    assert len(temporaries()) == 1
+    atomic.freeze()  # as the CLI does again right before it ends
+    assert temporaries() == []
+    ending.set()
     thread.join(10)
-    assert "is not written: the process is stopping" in outcome["error"]
+    assert len(errors) == 2
+    assert all("is not written: the process is stopping" in e for e in errors)
     assert path.read_text() == "generation 5"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.json"]
     atomic.write_text(tmp_path / "manifest.json", "interrupted")  # this thread's
@@ -629,9 +648,12 @@ def test_python_keeps_a_held_folder_out_and_checks_a_resume_first(tmp_path, cour
     # a folder where the run writes a file is refused before the run, not at its end
     taken = tmp_path / "taken"
     (taken / "best.json").mkdir(parents=True)
+    manifest = json.dumps({"status": "complete", "files": [], "identity": None})
+    (taken / "manifest.json").write_text(manifest)  # an earlier run's, which force replaces
     with pytest.raises(rp.InputError, match="best.json' is a folder.*choose another out$"):
-        rp.optimize("part2", course_npz, out=taken, **short)
-    assert sorted(p.name for p in taken.iterdir()) == ["best.json"]
+        rp.optimize("part2", course_npz, out=taken, force=True, **short)
+    assert sorted(p.name for p in taken.iterdir()) == ["best.json", "manifest.json"]
+    assert (taken / "manifest.json").read_text() == manifest
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(rp.InputError, match="does not exist; run without resume=True"):

@@ -18,12 +18,23 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO
 
-#: Held for each rename onto a final path, and by :func:`freeze` to keep the others out.
-_RENAMES = threading.Lock()
+#: Guards the freeze, the register of temporary files below and each rename.
+_LOCK = threading.Lock()
 #: The thread that called :func:`freeze` (the only one whose writes still land), or None.
 _frozen_by: int | None = None
 #: Temporary files being written, and the thread writing each.
 _in_flight: dict[Path, int] = {}
+
+
+def _read_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+#: The process's umask, read once: reading it means setting it, which would race with the
+#: files other threads make.
+_UMASK = _read_umask()
 
 
 class FrozenError(RuntimeError):
@@ -31,16 +42,17 @@ class FrozenError(RuntimeError):
 
 
 def freeze() -> None:
-    """From now on, land only the calling thread's writes: another thread's write raises
-    :class:`FrozenError` when it would land, leaving the final file as it was. The other
-    threads' temporary files are removed now, so a process that ends at once leaves none
-    (unless a writer makes its file again before it is refused).
+    """From now on, land only the calling thread's writes.
 
-    For a process that is about to end (the command line on Ctrl-C): it waits for a rename
-    under way and is not undone.
+    Another thread's write is refused with :class:`FrozenError`: one that starts makes no
+    file, one under way does not land, and its final file stays as it was. The temporary
+    files of the writes under way are removed now. For a process that is about to end (the
+    command line on Ctrl-C): it waits for a rename under way and is not undone. Call it
+    again right before the process ends, to remove what a writer under way has made
+    meanwhile (one that opens its temporary file by name makes it anew).
     """
     global _frozen_by
-    with _RENAMES:
+    with _LOCK:
         _frozen_by = threading.get_ident()
         for tmp, writer in list(_in_flight.items()):
             if writer != _frozen_by:
@@ -48,10 +60,15 @@ def freeze() -> None:
                     tmp.unlink()
 
 
+def _refuse_if_frozen(final: Path) -> None:
+    """Raise FrozenError in a thread other than the freezing one (``_LOCK`` held)."""
+    if _frozen_by is not None and _frozen_by != threading.get_ident():
+        raise FrozenError(f"'{final}' is not written: the process is stopping")
+
+
 def _land(tmp: Path, final: Path) -> None:
-    with _RENAMES:
-        if _frozen_by is not None and _frozen_by != threading.get_ident():
-            raise FrozenError(f"'{final}' is not written: the process is stopping")
+    with _LOCK:
+        _refuse_if_frozen(final)
         os.replace(tmp, final)
 
 
@@ -66,23 +83,27 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     suffix : str, optional
         Suffix of the temporary file (some writers, such as ``numpy.savez``, need the
         right one). Defaults to the suffix of ``path``.
+
+    Raises
+    ------
+    FrozenError
+        Another thread has called :func:`freeze`.
     """
     final = Path(path)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        fd, tmp = tempfile.mkstemp(
-            dir=final.parent, prefix=f".{final.name}.", suffix=suffix or final.suffix
-        )
-    except OSError as exc:  # name the file asked for, not the temporary one
-        raise OSError(exc.errno, exc.strerror, str(final)) from None
-    os.close(fd)
-    tmp_path = Path(tmp)
-    with _RENAMES:
+    with _LOCK:  # so that a freeze sees every temporary file made
+        _refuse_if_frozen(final)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            fd, tmp = tempfile.mkstemp(
+                dir=final.parent, prefix=f".{final.name}.", suffix=suffix or final.suffix
+            )
+        except OSError as exc:  # name the file asked for, not the temporary one
+            raise OSError(exc.errno, exc.strerror, str(final)) from None
+        tmp_path = Path(tmp)
         _in_flight[tmp_path] = threading.get_ident()
     try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
+        os.close(fd)
+        os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
         yield tmp_path
         _land(tmp_path, final)
     except BaseException as exc:
@@ -92,7 +113,7 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
             raise OSError(exc.errno, exc.strerror, str(final)) from None
         raise
     finally:
-        with _RENAMES:
+        with _LOCK:
             _in_flight.pop(tmp_path, None)
 
 

@@ -147,6 +147,7 @@ def _work(task: Callable[[], Any], folder: Any = None,
         sys.stderr.flush()
         _silence()  # the one line above is the last: the worker may still print
         _stop_children()
+        atomic.freeze()  # again: remove what a writer under way has made meanwhile
         os._exit(130)
     error = box.get("error")
     if error is not None:

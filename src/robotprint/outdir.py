@@ -216,11 +216,11 @@ class OutputFolder:
                 f"{' on ' + owner['host'] if owner.get('host') else ''}) is writing into "
                 f"'{self.path}'; wait for it to end or choose another folder (remove "
                 f"'{self.path / LOCK}' only if no run is writing there)")
-        for name in self.outputs:
+        self._plan()
+        for name in self.outputs:  # last: the refusals above say what to do first
             if (self.path / name).exists() and not (self.path / name).is_file():
                 raise InputError(f"{w.out}: '{self.path / name}' is a folder, where this run "
                                  f"writes a file; remove it or choose another {w.out}")
-        self._plan()
 
     def _plan(self) -> None:
         w = self.words
