@@ -252,6 +252,26 @@ def test_the_hybrid_searches_the_scalars_then_the_gradient_all(tmp_path):
         assert (out / name).is_file(), name
     first = np.genfromtxt(out / "first-stage.csv", delimiter=",", names=True)
     assert first["generation"].tolist() == [1, 2, 3]
+    # resumed when done, it ends with the same best; a checkpoint whose first stage is not
+    # the one its gradient starts came from is refused before the run, the record kept
+    again = rp.optimize(design, _made_by(design, truth), optimizer="hybrid", seed=1, out=out,
+                        resume=True)
+    assert again.cost == result.cost
+    manifest = (out / "manifest.json").read_text()
+    held = json.loads((out / "checkpoint.json").read_text())
+    first = held["first_stage"]
+    for changed, words in (({"population": [d[:-1] for d in first["population"]]},
+                            "first_stage's population must be a table of finite designs"),
+                           ({"costs": first["costs"][:-1]},
+                            "first_stage's costs do not fit its population"),
+                           ({"population": [[v * 1.01 for v in d] for d in first["population"]]},
+                            "its starts are not this run's")):
+        broken = {**held, "first_stage": {**first, **changed}}
+        (out / "checkpoint.json").write_text(json.dumps(broken))
+        with pytest.raises(rp.InputError, match=f"{words}.*without resume=True$"):
+            rp.optimize(design, _made_by(design, truth), optimizer="hybrid", seed=1, out=out,
+                        resume=True)
+        assert (out / "manifest.json").read_text() == manifest
 
 
 def test_an_interrupted_gradient_run_resumes_to_the_same_best(tmp_path, monkeypatch):
@@ -286,11 +306,17 @@ def test_an_interrupted_gradient_run_resumes_to_the_same_best(tmp_path, monkeypa
     # another seed's run is refused
     with pytest.raises(rp.InputError, match="holds another run"):
         rp.optimize(design, target, optimizer="gradient", seed=6, out=out, resume=True)
-    # a checkpoint that does not add up is refused in the Python arguments' words
+    # a checkpoint that is not this run's is refused before the run, as the run would
+    # refuse it (its starts), in the Python arguments' words, and the folder keeps its record
+    manifest = (out / "manifest.json").read_text()
     held = json.loads((out / "checkpoint.json").read_text())
-    (out / "checkpoint.json").write_text(json.dumps({**held, "evaluations": -1}))
-    with pytest.raises(rp.InputError, match="evaluations do not add up.*without resume=True$"):
-        rp.optimize(design, target, optimizer="gradient", seed=5, out=out, resume=True)
+    moved = [[s[0] * 0.5, *s[1:]] for s in held["starts"]]
+    for broken, words in (({"evaluations": -1}, "evaluations do not add up"),
+                          ({"starts": moved}, "its starts are not this run's")):
+        (out / "checkpoint.json").write_text(json.dumps({**held, **broken}))
+        with pytest.raises(rp.InputError, match=f"{words}.*without resume=True$"):
+            rp.optimize(design, target, optimizer="gradient", seed=5, out=out, resume=True)
+        assert (out / "manifest.json").read_text() == manifest
 
 
 @pytest.mark.parametrize("parameters, words", [

@@ -437,7 +437,7 @@ def optimize(
         state = None
         resuming = None
         if resume:
-            found = resume_point(checkpoint, identity, loaded, optimizer)
+            found = resume_point(checkpoint, identity, loaded, optimizer, seed)
             state, resuming = (None, found) if isinstance(found, str) else (found, None)
     except InputError as exc:
         _fail(str(exc))

@@ -396,6 +396,13 @@ def read_gradient_checkpoint(path: str | Path, digest: str,
         first = data.get("first_stage")
         if first is not None and not isinstance(first, dict):
             raise ValueError("first_stage must be a table")
+        if first is not None:  # the hybrid's gradient starts from its designs
+            population = np.array(first["population"], dtype=float)
+            if (population.ndim != 2 or population.shape[1] != planned.shape[1]
+                    or not np.isfinite(population).all()):
+                raise ValueError("first_stage's population must be a table of finite designs")
+            if len([_number(c) for c in first["costs"]]) != population.shape[0]:
+                raise ValueError("first_stage's costs do not fit its population")
     except (KeyError, TypeError, ValueError) as exc:
         raise refuse(f"is inconsistent ({exc})") from None
     return _State(planned, done, history, evaluations, first)
@@ -438,22 +445,31 @@ def checkpoint_kind(path: str | Path) -> str | None:
     return "gradient" if data.get("kind") == "gradient" else "ga"
 
 
-def describe_checkpoint(path: str | Path, digest: str, design: Design,
-                        optimizer: str, words: Words = CLI) -> str:
-    """One line on where a resumed gradient or hybrid run continues (checks the file;
-    ``words`` name ``out`` and ``resume`` in its messages)."""
+def describe_checkpoint(path: str | Path, digest: str, design: Design, optimizer: str,
+                        seed: int, words: Words = CLI) -> str:
+    """One line on where a resumed gradient or hybrid run continues. It checks the file
+    as the run will (the starts, the first stage's bounds), so that a run it lets through
+    does not fail on its checkpoint; ``words`` name ``out`` and ``resume`` in its
+    messages."""
     path = Path(path)
+    space = design.space
     if optimizer == "hybrid" and checkpoint_kind(path) == "ga":
-        scalars = design.space.scalar_columns.size
+        columns = space.scalar_columns
         state = read_checkpoint(path, stage_digest(digest, "first"),
-                                design.spec.ga.population, scalars, words=words)
+                                design.spec.ga.population, columns.size,
+                                (space.lower[columns], space.upper[columns]), words)
         ga = design.spec.ga
         ended = state.generation >= ga.generations or state.costs[0] < ga.tolerance
         return (f"resuming from {path}: the first stage's generation {state.generation} of "
                 f"{ga.generations} done (best Pi {state.costs[0]:.3e}); "
                 + ("its GA had ended: continuing with the gradient" if ended
                    else f"continuing with generation {state.generation + 1}"))
-    state = read_gradient_checkpoint(path, digest, words=words)
+    if optimizer == "gradient":
+        starts = planned_starts(space, design.scenario, design.spec.gradient.starts, seed)
+    else:
+        first = read_gradient_checkpoint(path, digest, words=words).first_stage
+        starts = None if first is None else hybrid_starts(design, first)
+    state = read_gradient_checkpoint(path, digest, starts, words)
     best = min((s.cost_after for s in state.done), default=np.inf)
     return (f"resuming from {path}: {len(state.done)} of {state.starts.shape[0]} gradient "
             f"starts done ({state.evaluations} evaluations, best Pi {best:.3e}); continuing "
@@ -531,13 +547,23 @@ def run_first_stage(problem: Problem, design: Design, seed: int,
             "history": {}, "method": "cma", "evaluations": int(found.evaluations)}
 
 
+def hybrid_starts(design: Design, first: dict[str, Any]) -> np.ndarray:
+    """(k, d): the gradient's starts after the first stage, its best distinct designs (at
+    most ``gradient.starts``)."""
+    from robotprint.design.refine import distinct
+
+    population = np.array(first["population"], dtype=float)
+    costs = np.array([np.inf if c is None else c for c in first["costs"]], dtype=float)
+    return population[distinct(population, costs, design.spec.gradient.starts,
+                               design.space.width)]
+
+
 def run_hybrid(problem: Problem, design: Design, seed: int,
                checkpoint: str | Path | None = None, resume: bool = False, digest: str = "",
                on_generation: Callable[[Any], None] | None = None,
                on_evaluation: Callable[[int, float], None] | None = None) -> GradientResult:
     """The first stage (:func:`run_first_stage`), then the gradient on every parameter from
     its best distinct designs (at most ``gradient.starts``)."""
-    from robotprint.design.refine import distinct
 
     first = None
     kind = checkpoint_kind(checkpoint) if (resume and checkpoint is not None) else None
@@ -546,9 +572,6 @@ def run_hybrid(problem: Problem, design: Design, seed: int,
     if first is None:
         first = run_first_stage(problem, design, seed, checkpoint, resume and kind == "ga",
                                 digest, on_generation)
-    population = np.array(first["population"], dtype=float)
-    costs = np.array([np.inf if c is None else c for c in first["costs"]], dtype=float)
-    picks = distinct(population, costs, design.spec.gradient.starts, design.space.width)
-    return run_gradient(problem, design, seed, starts=population[picks],
+    return run_gradient(problem, design, seed, starts=hybrid_starts(design, first),
                         checkpoint=checkpoint, resume=resume and kind == "gradient",
                         digest=digest, first_stage=first, on_evaluation=on_evaluation)

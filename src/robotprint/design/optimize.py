@@ -224,7 +224,8 @@ def optimize(
                               adopt=OUTPUTS, outputs=OUTPUTS)
         folder.check()
         if resume:  # before the folder is taken: a missing or foreign checkpoint is refused
-            resume_point(folder.path / "checkpoint.json", identity, design, optimizer, API)
+            resume_point(folder.path / "checkpoint.json", identity, design, optimizer, seed,
+                         API)
     own_executor = not isinstance(executor, Executor)
     pool = make_executor(executor, workers, scheduler) if own_executor else executor
 
@@ -240,7 +241,7 @@ def optimize(
 
 
 def resume_point(checkpoint: Path, identity: str, design: Design, optimizer: str,
-                 words: Words = CLI) -> GAState | str:
+                 seed: int, words: Words = CLI) -> GAState | str:
     """Check the checkpoint a run resumes from: the GA's state, or for the gradient and
     the hybrid one line on where they continue. ``words`` name ``out`` and ``resume`` in
     its messages (the command line's flags or the Python arguments).
@@ -256,7 +257,7 @@ def resume_point(checkpoint: Path, identity: str, design: Design, optimizer: str
                                (design.space.lower, design.space.upper), words)
     from robotprint.design.gradient import describe_checkpoint
 
-    return describe_checkpoint(checkpoint, identity, design, optimizer, words)
+    return describe_checkpoint(checkpoint, identity, design, optimizer, seed, words)
 
 
 def _held(folder: OutputFolder, task: Callable[[], OptimizeResult]) -> OptimizeResult:
