@@ -475,8 +475,9 @@ def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatc
                 ending.wait(10)
         except atomic.FrozenError as exc:
             errors.append(str(exc))
-        try:
-            atomic.write_text(tmp_path / "history.csv", "a later write")
+        try:  # a write started now is refused before it makes a file
+            with atomic.atomic_path(tmp_path / "later" / "history.csv"):
+                errors.append("a write started after the freeze got a temporary file")
         except atomic.FrozenError as exc:
             errors.append(str(exc))
 
@@ -502,6 +503,26 @@ def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatc
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint.json"]
     atomic.write_text(tmp_path / "manifest.json", "interrupted")  # this thread's
     assert (tmp_path / "manifest.json").read_text() == "interrupted"
+
+
+@pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o077, 0o600), (0o002, 0o664)])
+def test_atomic_writes_get_the_permissions_the_umask_gives(tmp_path, umask, mode):
+    """As open() would give them: set after import too (a program that makes its results
+    private), and not by setting the umask to read it."""
+    import os
+    import stat
+
+    from robotprint import atomic
+
+    before = os.umask(umask)
+    try:
+        atomic.write_text(tmp_path / "best.json", "{}")
+        with atomic.atomic_path(tmp_path / "result.npz") as tmp:
+            tmp.write_bytes(b"x")
+    finally:
+        os.umask(before)
+    for name in ("best.json", "result.npz"):
+        assert stat.S_IMODE((tmp_path / name).stat().st_mode) == mode, name
 
 
 def test_ctrl_c_at_the_terminal_stops_the_worker_processes_too(tmp_path, course_npz):

@@ -265,13 +265,54 @@ def test_the_hybrid_searches_the_scalars_then_the_gradient_all(tmp_path):
                            ({"costs": first["costs"][:-1]},
                             "first_stage's costs do not fit its population"),
                            ({"population": [[v * 1.01 for v in d] for d in first["population"]]},
-                            "its starts are not this run's")):
-        broken = {**held, "first_stage": {**first, **changed}}
+                            "its starts are not this run's"),
+                           ({"costs": [10**400] * len(first["costs"])}, "too large"),
+                           (None, "holds no first stage")):
+        broken = {**held, "first_stage": None if changed is None else {**first, **changed}}
         (out / "checkpoint.json").write_text(json.dumps(broken))
         with pytest.raises(rp.InputError, match=f"{words}.*without resume=True$"):
             rp.optimize(design, _made_by(design, truth), optimizer="hybrid", seed=1, out=out,
                         resume=True)
         assert (out / "manifest.json").read_text() == manifest
+    wider = {**held, "starts": [s + [0.0] for s in held["starts"]],
+             "first_stage": {**first, "population": [d + [0.0] for d in first["population"]]}}
+    (out / "checkpoint.json").write_text(json.dumps(wider))
+    with pytest.raises(rp.InputError, match="its starts have 11 parameters, the design 10"):
+        rp.optimize(design, _made_by(design, truth), optimizer="hybrid", seed=1, out=out,
+                    resume=True)
+
+
+def test_a_hybrid_resumed_in_its_first_stage_checks_that_stage_first(tmp_path, monkeypatch):
+    """Stopped after its GA stage, a hybrid resumes from the GA's checkpoint to the same
+    best; one whose designs leave the first stage's bounds is refused before the run, with
+    the folder's record kept."""
+    design = _small_bed(tmp_path, parameters='"extrusion.velocity[1]" = [-1.6, -0.8]\n'
+                        '"bed.pixel_charge" = {bounds = [-1.6e-4, 0.0], start = -8e-5}',
+                        gradient='starts = 1\nmax_iterations = 3\n[hybrid]\nfirst = "ga"\n'
+                        '[ga]\npopulation = 8\nparents = 2\ngenerations = 2\ntolerance = 0.0')
+    target = _made_by(design, np.concatenate([[-1.0], np.full(9, -6e-5)]))
+    whole = rp.optimize(design, target, optimizer="hybrid", seed=2, out=tmp_path / "whole")
+    original = gradient_module.run_gradient
+
+    def stop(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(gradient_module, "run_gradient", stop)
+    out = tmp_path / "cut"
+    with pytest.raises(KeyboardInterrupt):
+        rp.optimize(design, target, optimizer="hybrid", seed=2, out=out)
+    monkeypatch.setattr(gradient_module, "run_gradient", original)
+    held = json.loads((out / "checkpoint.json").read_text())
+    assert held.get("kind") != "gradient" and held["generation"] == 2  # the GA's
+    manifest = (out / "manifest.json").read_text()
+    outside = [[-2.0, *d[1:]] for d in held["population"]]  # the bounds are [-1.6, -0.8]
+    (out / "checkpoint.json").write_text(json.dumps({**held, "population": outside}))
+    with pytest.raises(rp.InputError, match="outside the design's bounds.*resume=True$"):
+        rp.optimize(design, target, optimizer="hybrid", seed=2, out=out, resume=True)
+    assert (out / "manifest.json").read_text() == manifest
+    (out / "checkpoint.json").write_text(json.dumps(held))
+    resumed = rp.optimize(design, target, optimizer="hybrid", seed=2, out=out, resume=True)
+    assert resumed.cost == whole.cost
 
 
 def test_an_interrupted_gradient_run_resumes_to_the_same_best(tmp_path, monkeypatch):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -24,17 +24,6 @@ _LOCK = threading.Lock()
 _frozen_by: int | None = None
 #: Temporary files being written, and the thread writing each.
 _in_flight: dict[Path, int] = {}
-
-
-def _read_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-#: The process's umask, read once: reading it means setting it, which would race with the
-#: files other threads make.
-_UMASK = _read_umask()
 
 
 class FrozenError(RuntimeError):
@@ -66,6 +55,22 @@ def _refuse_if_frozen(final: Path) -> None:
         raise FrozenError(f"'{final}' is not written: the process is stopping")
 
 
+def _new_file(final: Path, suffix: str) -> Path:
+    """Make a new empty hidden file beside ``final`` with the usual permissions (0666
+    less the umask, which the system applies: tempfile's 0600 would make results private,
+    and reading the umask means setting it, which races with other threads' files)."""
+    for _ in range(100):
+        tmp = final.parent / f".{final.name}.{secrets.token_hex(4)}{suffix}"
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            return tmp
+        except FileExistsError:
+            continue
+        except OSError as exc:  # name the file asked for, not the temporary one
+            raise OSError(exc.errno, exc.strerror, str(final)) from None
+    raise FileExistsError(f"no free temporary name beside '{final}'")
+
+
 def _land(tmp: Path, final: Path) -> None:
     with _LOCK:
         _refuse_if_frozen(final)
@@ -93,17 +98,9 @@ def atomic_path(path: str | os.PathLike[str], suffix: str | None = None) -> Iter
     with _LOCK:  # so that a freeze sees every temporary file made
         _refuse_if_frozen(final)
         final.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            fd, tmp = tempfile.mkstemp(
-                dir=final.parent, prefix=f".{final.name}.", suffix=suffix or final.suffix
-            )
-        except OSError as exc:  # name the file asked for, not the temporary one
-            raise OSError(exc.errno, exc.strerror, str(final)) from None
-        tmp_path = Path(tmp)
+        tmp_path = _new_file(final, suffix or final.suffix)
         _in_flight[tmp_path] = threading.get_ident()
     try:
-        os.close(fd)
-        os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual permissions
         yield tmp_path
         _land(tmp_path, final)
     except BaseException as exc:

@@ -112,7 +112,7 @@ class GAState:
             raise refuse("was made for another design, target or seed")
         try:
             state = cls._checked(data, size, dims, bounds)
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
             raise refuse(f"is inconsistent ({exc})") from None
         return state
 

@@ -182,7 +182,7 @@ def run_gradient(problem: Problem, design: Design, seed: int,
     starts = np.atleast_2d(np.asarray(starts, dtype=float))
     state = _State(starts, first_stage=first_stage)
     if resume and checkpoint is not None and Path(checkpoint).exists():
-        state = read_gradient_checkpoint(checkpoint, digest, starts)
+        state = read_gradient_checkpoint(checkpoint, digest, space.size, starts)
     begun = time.perf_counter() - (state.history["wall_time"][-1]
                                    if state.history["wall_time"] else 0.0)
     best = min((s.cost_after for s in state.done), default=np.inf)
@@ -347,10 +347,11 @@ def total_charge(space: DesignSpace, x: np.ndarray) -> float | None:
 
 
 # ---- checkpoints ---------------------------------------------------------------------------
-def read_gradient_checkpoint(path: str | Path, digest: str,
+def read_gradient_checkpoint(path: str | Path, digest: str, dims: int,
                              starts: np.ndarray | None = None,
                              words: Words = CLI) -> _State:
-    """Read and check a gradient checkpoint (``words`` name ``out`` and ``resume`` in
+    """Read and check a gradient checkpoint of a design of ``dims`` parameters, whose
+    starts, if given, must be ``starts`` (``words`` name ``out`` and ``resume`` in
     messages).
 
     Raises
@@ -373,6 +374,9 @@ def read_gradient_checkpoint(path: str | Path, digest: str,
         planned = np.array(data["starts"], dtype=float)
         if planned.ndim != 2 or not np.isfinite(planned).all():
             raise ValueError("starts must be a table of finite numbers")
+        if planned.shape[1] != dims:
+            raise ValueError(f"its starts have {planned.shape[1]} parameters, the design "
+                             f"{dims}")
         if starts is not None and (planned.shape != starts.shape
                                    or not np.array_equal(planned, starts)):
             raise ValueError("its starts are not this run's")
@@ -403,7 +407,7 @@ def read_gradient_checkpoint(path: str | Path, digest: str,
                 raise ValueError("first_stage's population must be a table of finite designs")
             if len([_number(c) for c in first["costs"]]) != population.shape[0]:
                 raise ValueError("first_stage's costs do not fit its population")
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
         raise refuse(f"is inconsistent ({exc})") from None
     return _State(planned, done, history, evaluations, first)
 
@@ -467,9 +471,12 @@ def describe_checkpoint(path: str | Path, digest: str, design: Design, optimizer
     if optimizer == "gradient":
         starts = planned_starts(space, design.scenario, design.spec.gradient.starts, seed)
     else:
-        first = read_gradient_checkpoint(path, digest, words=words).first_stage
-        starts = None if first is None else hybrid_starts(design, first)
-    state = read_gradient_checkpoint(path, digest, starts, words)
+        first = read_gradient_checkpoint(path, digest, space.size, words=words).first_stage
+        if first is None:  # the hybrid writes it before its gradient's first checkpoint
+            raise InputError(f"checkpoint: '{path}' holds no first stage, which a hybrid "
+                             f"run's does; remove it or run without {words.given('resume')}")
+        starts = hybrid_starts(design, first)
+    state = read_gradient_checkpoint(path, digest, space.size, starts, words)
     best = min((s.cost_after for s in state.done), default=np.inf)
     return (f"resuming from {path}: {len(state.done)} of {state.starts.shape[0]} gradient "
             f"starts done ({state.evaluations} evaluations, best Pi {best:.3e}); continuing "
@@ -568,7 +575,7 @@ def run_hybrid(problem: Problem, design: Design, seed: int,
     first = None
     kind = checkpoint_kind(checkpoint) if (resume and checkpoint is not None) else None
     if kind == "gradient":
-        first = read_gradient_checkpoint(checkpoint, digest).first_stage
+        first = read_gradient_checkpoint(checkpoint, digest, design.space.size).first_stage
     if first is None:
         first = run_first_stage(problem, design, seed, checkpoint, resume and kind == "ga",
                                 digest, on_generation)
