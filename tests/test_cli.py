@@ -326,6 +326,8 @@ def test_a_target_made_by_another_model_gives_a_warning(tmp_path):
                str(tmp_path / "o"))
     assert proc.returncode == 0, proc.stderr
     assert "made by the full model" in proc.stderr
+    assert "make the target with the freefall model (robotprint target ... --model freefall)" \
+        in proc.stderr
     best = json.loads((tmp_path / "o" / "best.json").read_text())
     assert any("made by the full model" in w for w in best["warnings"])
 

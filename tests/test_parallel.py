@@ -97,7 +97,7 @@ def test_single_precision_field_moves_landing_points_by_less_than_1e_8(assignmen
 
 def test_bad_executor_names(case):
     design, target, _ = case
-    with pytest.raises(rp.InputError, match="--executor"):
+    with pytest.raises(rp.InputError, match=r"^executor: 'gpu' is not one of serial \| threads"):
         rp.optimize(design, target, executor="gpu")
 
 

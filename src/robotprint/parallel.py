@@ -301,7 +301,8 @@ class DaskExecutor(Executor):
 
 def make_executor(name: str = "threads", workers: int | None = None,
                   scheduler: str | None = None) -> Executor:
-    """An executor by name: serial | threads | processes | dask."""
+    """An executor by name: serial | threads | processes | dask (the command line checks
+    ``--executor`` before, so its message names the Python argument)."""
     if name == "serial":
         return SerialExecutor(1)
     if name == "threads":
@@ -310,7 +311,7 @@ def make_executor(name: str = "threads", workers: int | None = None,
         return ProcessExecutor(workers)
     if name == "dask":
         return DaskExecutor(workers, scheduler)
-    raise InputError(f"--executor: '{name}' is not one of {' | '.join(EXECUTORS)}")
+    raise InputError(f"executor: '{name}' is not one of {' | '.join(EXECUTORS)}")
 
 
 class Distributed:

@@ -323,8 +323,8 @@ def design_warnings(design: Design, best: dict[str, float],
     model = design.spec.objective.model
     if isinstance(made_by, str) and made_by != model:
         out.append(f"the target was made by the {made_by} model and this design scores the "
-                   f"{model} model, so Pi cannot reach 0; make the target with --model "
-                   f"{model}")
+                   f"{model} model, so Pi cannot reach 0; make the target with the {model} "
+                   f"model (robotprint target ... --model {model})")
     elif model == "full" and isinstance(meta.get("scenario"), dict):
         scheme = meta["scenario"].get("numerics", {}).get("scheme")
         if isinstance(scheme, str) and scheme != design.scenario.numerics.scheme:
