@@ -449,6 +449,7 @@ def test_overflowing_temperatures_reach_no_result_as_nan(workdir, monkeypatch, c
                            monkeypatch, capsys)
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and "no droplet could be integrated" in lines[0]
+    assert "numerics.max_steps" in lines[0] and "raise contact.stiffness" in lines[0]
     assert not (workdir / "o").exists()
 
 

@@ -271,11 +271,10 @@ def simulate(
                            f"touching pairs, charge {d['mean_charge']:.3g} C each (mean)")
         failed = results[0].summary()["outcomes"].get("integration failed", 0)
         if failed:
-            _warn(f"{failed} droplets could not be integrated (a state that is not finite, "
-                  "a landing too hot to follow on the bed, or with contact.capture = rest "
-                  "a droplet that sank through the bed: raise contact.stiffness, or "
-                  "contact.youngs_modulus for contact.law = hertz); they are reported as "
-                  "'integration failed'")
+            from robotprint.integrate.status import FAILED_CAUSES
+
+            _warn(f"{failed} droplets could not be integrated ({FAILED_CAUSES}); they are "
+                  "reported as 'integration failed'")
 
     _work(task, folder, lambda: f"simulate stopped; '{out}' holds no complete results")
     typer.echo(f"wrote {out}/")

@@ -19,7 +19,7 @@ from robotprint import atomic, io, plots
 from robotprint.animate import animate
 from robotprint.errors import InputError
 from robotprint.forward import simulate
-from robotprint.integrate.status import FAILED
+from robotprint.integrate.status import FAILED, FAILED_CAUSES
 from robotprint.progress import Progress
 from robotprint.results import Result
 from robotprint.scenario import Scenario
@@ -93,11 +93,8 @@ def write_simulation(
     results = [simulate(scenario, field=field, record_interval=record, threads=threads)]
     first = results[0].status
     if first.size and np.all(first == FAILED):  # before the comparison run: no use for it
-        raise InputError("scenario: no droplet could be integrated (each state became "
-                         "non-finite, too hot to follow on the bed, sank through the bed "
-                         "with contact.capture = rest (raise contact.stiffness, or "
-                         "contact.youngs_modulus for contact.law = hertz), or took more "
-                         "than numerics.max_steps steps); nothing was written")
+        raise InputError(f"scenario: no droplet could be integrated ({FAILED_CAUSES}); "
+                         "nothing was written")
     if compare and field and scenario.physics.electric != "off":
         results.append(simulate(scenario, field=False, record_interval=record,
                                 threads=threads))

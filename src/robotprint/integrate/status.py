@@ -6,6 +6,12 @@ LEFT_DOMAIN = 2  #: went farther from the origin than numerics.domain_radius
 FAILED = 3  #: could not be integrated (non-finite state, step size underflow, too many steps)
 RELEASED_BELOW_BED = 4  #: the dispenser was at y <= 0 when it released the droplet
 
+#: Why a droplet gets FAILED, in the words the messages use.
+FAILED_CAUSES = ("a state that became non-finite, a landing too hot to follow on the bed, "
+                 "more than numerics.max_steps steps, or with contact.capture = rest a sinking "
+                 "through the bed: raise contact.stiffness, or contact.youngs_modulus for "
+                 "contact.law = hertz")
+
 NAMES = {
     LANDED: "landed",
     NOT_LANDED: "not landed in time",
