@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import re
 
 import numpy as np
 import pytest
@@ -101,14 +102,34 @@ def test_bad_executor_names(case):
         rp.optimize(design, target, executor="gpu")
 
 
-def test_an_unreachable_scheduler_is_an_input_error(monkeypatch):
+def test_an_unreachable_scheduler_is_an_input_error(case, monkeypatch):
     pytest.importorskip("dask.distributed")
+    from robotprint.outdir import CLI
     from robotprint.parallel import DaskExecutor
 
+    design, target, _ = case
     monkeypatch.setattr(DaskExecutor, "connect_timeout", 1.0)
-    with pytest.raises(rp.InputError, match="--dask-scheduler: cannot reach the scheduler at "
-                       "'tcp://127.0.0.1:1'"):
-        DaskExecutor(scheduler="tcp://127.0.0.1:1")
+    unreachable = "cannot reach the scheduler at 'tcp://127.0.0.1:1'"
+    with pytest.raises(rp.InputError, match=f"^--dask-scheduler: {unreachable}"):
+        DaskExecutor(scheduler="tcp://127.0.0.1:1", words=CLI)
+    # from Python, the message names the argument, not the command line's flag
+    with pytest.raises(rp.InputError, match=f"^scheduler: {unreachable}"):
+        rp.optimize(design, target, executor="dask", scheduler="tcp://127.0.0.1:1")
+
+
+def test_dask_missing_is_named_in_the_callers_words(case, monkeypatch):
+    import sys
+
+    from robotprint.outdir import CLI
+    from robotprint.parallel import make_executor
+
+    design, target, _ = case
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)  # the import fails
+    extra = ": install the extra, pip install 'robotprint[dask]'"
+    with pytest.raises(rp.InputError, match=re.escape(f"executor='dask'{extra}")):
+        rp.optimize(design, target, executor="dask")
+    with pytest.raises(rp.InputError, match=re.escape(f"--executor dask{extra}")):
+        make_executor("dask", words=CLI)
 
 
 def test_the_jacobian_as_one_batch_gives_the_same_refinement(case):

@@ -45,23 +45,33 @@ LOCK = ".robotprint.lock"
 
 
 class Words(NamedTuple):
-    """How messages name the folder (``out``), its replacement (``force``) and its
-    continuation (``resume``); ``on`` follows a name to say it is given (``=True``)."""
+    """How messages name the folder (``out``), its replacement (``force``), its
+    continuation (``resume``) and the executor (``executor``, ``scheduler``: the Dask
+    scheduler's address); ``on`` follows a name to say it is given (``=True``, empty on
+    the command line)."""
 
     out: str
     force: str
     resume: str
     on: str
+    executor: str
+    scheduler: str
 
     def given(self, name: str) -> str:
         """The flag or argument ``name`` (``"force"``, ``"resume"``) as given:
         ``--resume`` or ``resume=True``."""
         return f"{getattr(self, name)}{self.on}"
 
+    def set_to(self, name: str, value: str) -> str:
+        """The flag or argument ``name`` given ``value``: ``--executor dask`` or
+        ``executor='dask'``."""
+        flag = getattr(self, name)
+        return f"{flag}={value!r}" if self.on else f"{flag} {value}"
+
 
 #: The command line's flags and the Python arguments of :func:`robotprint.optimize`.
-CLI = Words("--out", "--force", "--resume", "")
-API = Words("out", "force", "resume", "=True")
+CLI = Words("--out", "--force", "--resume", "", "--executor", "--dask-scheduler")
+API = Words("out", "force", "resume", "=True", "executor", "scheduler")
 
 #: The folders (resolved paths) whose lock a run of this process holds: a lock naming this
 #: process is held if its folder is here, and left over from an ended run if not.

@@ -32,6 +32,7 @@ import cloudpickle
 import numpy as np
 
 from robotprint.errors import InputError
+from robotprint.outdir import API, Words
 
 EXECUTORS = ("serial", "threads", "processes", "dask")
 
@@ -251,19 +252,20 @@ class DaskExecutor(Executor):
     name = "dask"
     connect_timeout = 30.0  # s to reach a scheduler named by its address
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
+    def __init__(self, workers: int | None = None, scheduler: str | None = None,
+                 words: Words = API) -> None:
         super().__init__(workers)
         try:
             from dask.distributed import Client, LocalCluster
         except ImportError:
-            raise InputError("--executor dask: install the extra, pip install "
-                             "'robotprint[dask]'") from None
+            raise InputError(f"{words.set_to('executor', 'dask')}: install the extra, pip "
+                             "install 'robotprint[dask]'") from None
         if scheduler:
             self._cluster = None
             try:
                 self.client = Client(scheduler, timeout=self.connect_timeout)
             except (OSError, TimeoutError, ValueError) as exc:
-                raise InputError(f"--dask-scheduler: cannot reach the scheduler at "
+                raise InputError(f"{words.scheduler}: cannot reach the scheduler at "
                                  f"'{scheduler}' ({exc})") from None
         else:
             self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
@@ -300,9 +302,9 @@ class DaskExecutor(Executor):
 
 
 def make_executor(name: str = "threads", workers: int | None = None,
-                  scheduler: str | None = None) -> Executor:
-    """An executor by name: serial | threads | processes | dask (the command line checks
-    ``--executor`` before, so its message names the Python argument)."""
+                  scheduler: str | None = None, words: Words = API) -> Executor:
+    """An executor by name: serial | threads | processes | dask; ``words`` name the
+    arguments in its messages (Python's, or the command line's flags)."""
     if name == "serial":
         return SerialExecutor(1)
     if name == "threads":
@@ -310,8 +312,8 @@ def make_executor(name: str = "threads", workers: int | None = None,
     if name == "processes":
         return ProcessExecutor(workers)
     if name == "dask":
-        return DaskExecutor(workers, scheduler)
-    raise InputError(f"executor: '{name}' is not one of {' | '.join(EXECUTORS)}")
+        return DaskExecutor(workers, scheduler, words)
+    raise InputError(f"{words.executor}: '{name}' is not one of {' | '.join(EXECUTORS)}")
 
 
 class Distributed:

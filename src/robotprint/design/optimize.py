@@ -227,7 +227,8 @@ def optimize(
             resume_point(folder.path / "checkpoint.json", identity, design, optimizer, seed,
                          API)
     own_executor = not isinstance(executor, Executor)
-    pool = make_executor(executor, workers, scheduler) if own_executor else executor
+    words = out.words if isinstance(out, OutputFolder) else API
+    pool = make_executor(executor, workers, scheduler, words) if own_executor else executor
 
     def run() -> OptimizeResult:
         return _optimize(design, points, seed, None if folder is None else folder.path,
