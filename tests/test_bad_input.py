@@ -453,6 +453,26 @@ def test_overflowing_temperatures_reach_no_result_as_nan(workdir, monkeypatch, c
     assert not (workdir / "o").exists()
 
 
+def test_late_bad_input_removes_the_folders_the_run_made_and_only_those(
+        workdir, monkeypatch, capsys):
+    """The scheduler is found unreachable after the folder is taken: the run undoes
+    ``a/b/o`` and ``a/b``, which it made, and keeps ``a``, which it found."""
+    pytest.importorskip("dask.distributed")
+    from robotprint.parallel import DaskExecutor
+
+    monkeypatch.setattr(DaskExecutor, "connect_timeout", 1.0)
+    (workdir / "a").mkdir()
+    (workdir / "a" / "kept.txt").write_text("mine\n")
+    before = sorted(workdir.rglob("*"))
+    code, _, err = run_cli(["optimize", "part2", "--target", "target.npz", "--out", "a/b/o",
+                            "--dask-scheduler", "tcp://127.0.0.1:1"], monkeypatch, capsys)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1
+    assert lines[0].startswith("robotprint: error: --dask-scheduler: cannot reach the "
+                               "scheduler at 'tcp://127.0.0.1:1'")
+    assert sorted(workdir.rglob("*")) == before  # a's own time changed, not what it holds
+
+
 def test_best_json_is_valid_json_when_no_design_can_be_scored(tmp_path):
     """Rates near 1e300 rad/s overflow the free-fall closed form: every cost is NaN."""
     import robotprint as rp

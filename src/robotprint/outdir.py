@@ -196,7 +196,7 @@ class OutputFolder:
         self.path = Path(path)
         self.force, self.resume, self.identity = force, resume, identity
         self.command = command_line() if command is None else command
-        self.created = False
+        self.made: list[Path] = []  # the folders acquire() made, the deepest first
         self.locked = False
         self.started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         self.foreign: list[str] = []
@@ -280,7 +280,7 @@ class OutputFolder:
         InputError
             Another run holds the lock, or the folder changed since :meth:`check`.
         """
-        self.created = not self.path.exists()
+        self.made = [p for p in (self.path, *self.path.parents) if not p.exists()]
         self.path.mkdir(parents=True, exist_ok=True)
         self._lock()
         try:
@@ -371,14 +371,18 @@ class OutputFolder:
             self.release()
 
     def abandon(self) -> None:
-        """The run wrote nothing (bad input found late): undo the folder if this run
-        made it, else record the run as failed."""
-        if self.locked and self.created and not self.files():
+        """The run wrote nothing (bad input found late): undo the folder, and the
+        folders above it that this run made, if this run made it; else record the run
+        as failed."""
+        if self.locked and self.made and not self.files():
             with contextlib.suppress(OSError):
                 (self.path / MANIFEST).unlink()
             self.release()
-            with contextlib.suppress(OSError):
-                self.path.rmdir()
+            for folder in self.made:
+                try:
+                    folder.rmdir()
+                except OSError:  # something else was put there meanwhile: keep it
+                    break
             return
         self.finish("failed")
 
