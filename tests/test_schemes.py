@@ -28,8 +28,11 @@ from robotprint.integrate import (
     integrate,
     settings_for,
 )
+from robotprint.integrate.many import run_many
 from robotprint.integrate.schemes import register_scheme
+from robotprint.integrate.sensitivities import Tangents, integrate_tangents
 from robotprint.integrate.status import FAILED, LANDED, NOT_LANDED
+from robotprint.physics.coulomb import pixel_array
 from robotprint.physics.model import pack
 
 # A scheme registered the way a user would: Heun's method (order 2), so the convergence
@@ -267,6 +270,60 @@ def test_a_droplet_falling_onto_a_pixel_is_finite_and_reported(assignment):
             assert np.isfinite(res.arrays()[name]).all(), (scheme, name)
         assert set(np.unique(res.status)) <= {LANDED, FAILED}
         assert np.abs(res.landing_position[res.landed][:, [0, 2]] - pixel[[0, 2]]).max() < 1e-9
+
+
+def _beside_a_pixel(scenario: rp.Scenario, count: int = 200) -> tuple[np.ndarray, Droplets]:
+    """Droplets 2-9 mm above the bed, within 2 mm of a pixel, falling at 8.4 m/s (the
+    `assignment` printer's droplet 1323 a step before it lands): at a 1 ms step the
+    stages of their last step are evaluated below the bed, beside the pixel."""
+    pixels = pixel_array(scenario)[:3].T
+    pixel = pixels[np.argmin(np.linalg.norm(pixels - [0.2222, 0.0, -0.0444], axis=1))]
+    rng = np.random.default_rng(1)
+    angle, radius = rng.uniform(0, 2 * np.pi, count), rng.uniform(0.0, 2e-3, count)
+    initial = np.zeros((count, 7))
+    initial[:, 0] = pixel[0] + radius * np.cos(angle)
+    initial[:, 1] = rng.uniform(2e-3, 9e-3, count)
+    initial[:, 2] = pixel[2] + radius * np.sin(angle)
+    initial[:, 3:] = [-0.32, -8.4, -0.62, 398.4]
+    return pixel, Droplets(initial, np.full(count, 0.2), np.zeros(count, np.int64))
+
+
+def test_a_fixed_step_that_reaches_below_the_bed_beside_a_pixel_lands_the_droplet(assignment):
+    """Below the bed, beside a pixel, the field is huge (the droplets' 1.05e-12 C at 1 mm
+    from a pixel's -8e-5 C: 5e4 m/s^2) and points back up: a fixed step whose stages were
+    evaluated there threw some droplets metres away, though the step had reached the bed.
+    Such a step is searched for its landing like one that ends below the bed. Reference:
+    dopri5 at a local tolerance of 1e-11. A 1 ms step does not resolve the last
+    millimetres beside the pixel, hence the tolerance: within 5 mm, median 0.5 mm."""
+    model = pack(assignment)
+    pixel, droplets = _beside_a_pixel(assignment)
+    rk4 = integrate(model, SCHEMES["rk4"], droplets, settings_for(assignment.numerics))
+    exact = integrate(model, SCHEMES["dopri5"], droplets,
+                      settings_for(assignment.numerics.model_copy(update={"tolerance": 1e-11})))
+    assert (exact.status == LANDED).all()
+    assert (rk4.status == LANDED).all()  # before: 21 not landed in time, 1 left the domain
+    error = np.linalg.norm(rk4.final[:, :3] - exact.final[:, :3], axis=1)
+    assert error.max() < 5e-3 and np.median(error) < 5e-4
+    assert np.abs(rk4.flight_time - exact.flight_time).max() < 2e-3  # within two steps
+    assert np.all(rk4.final[:, 1] == 0.0)
+    # the tangent driver takes the same steps and lands them at the same bits
+    dinitial = np.zeros((droplets.initial.shape[0], 7, 2))
+    dinitial[:, 0, 0] = dinitial[:, 2, 1] = 1.0  # d/dx and d/dz of the release point
+    tangent, derivatives = integrate_tangents(model, SCHEMES["rk4"], droplets, dinitial,
+                                              Tangents.none(model, 2),
+                                              settings_for(assignment.numerics))
+    np.testing.assert_array_equal(tangent.final, rk4.final)
+    np.testing.assert_array_equal(tangent.flight_time, rk4.flight_time)
+    assert np.isfinite(derivatives.final).all()
+    # the many-body driver looks at such a step again on the path to that stage's input
+    together = run_many(assignment.with_overrides({"numerics.scheme": "rk4"}),
+                        droplets.initial, np.zeros(droplets.initial.shape[0]), 0.2).outcome
+    assert (together.status == LANDED).all()  # before: 20 not landed in time
+    error = np.linalg.norm(together.final[:, :3] - exact.final[:, :3], axis=1)
+    # its contact point lies on the cubic path through the step's end: where that end
+    # was thrown but the path still meets the bed (9 of these droplets), it is off by up
+    # to 24 mm, as before this rule
+    assert np.median(error) < 5e-4 and error.max() < 3e-2
 
 
 def test_droplets_that_never_land_are_reported(small):

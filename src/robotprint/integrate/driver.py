@@ -17,7 +17,11 @@ not interact, so each is followed in its own flight time):
   no NaN or infinity leaves the driver;
 - (``locate`` landing:) a step that ends at y <= 0 is retaken from its start with the
   size sigma that ends on y = 0, found by safeguarded Newton iteration on y(sigma) with
-  dy/dsigma = vy; the landing state is that partial step, with y = 0 exactly;
+  dy/dsigma = vy; the landing state is that partial step, with y = 0 exactly. A step
+  that ends above the bed but evaluated one of its stages at y <= 0 (beside a pixel,
+  whose field there is huge and points back up: a fixed step could throw the droplet
+  metres away) is searched the same way over its part up to that stage; it lands if a
+  partial step reaches the bed, and stands as taken if none does;
 - a droplet farther than ``domain_radius`` from the origin has left the domain;
 - once its block is done, a droplet that landed too hot for its cooling on the bed to be
   followed (:func:`fail_too_hot`) is failed;
@@ -197,29 +201,65 @@ def _one_step(todo, state, h, a, b, k, first, groups, m, single, work, tmp, out)
 
 
 @compiled_only
-def _locate_landing(row, state, h, a, b, k, first, groups, m, work, tmp, out):
+def _locate_landing(row, state, h, a, b, k, first, groups, m, work, tmp, out, below):
     """Retake the step from ``state[row]`` with the size that ends on y = 0.
 
-    On entry ``out[row]`` holds the whole step (y <= 0) and ``h[row]`` its size. Returns
-    (sigma, evaluations) and leaves the landing state, with y set to 0, in ``out[row]``.
-    The pixel field is summed in double precision here.
+    On entry ``out[row]`` holds the whole step and ``h[row]`` its size; the step ends at
+    y <= 0, or ``below[row]`` names the first of its stages evaluated at y <= 0
+    (:func:`mark_stages_below_bed`). Returns (sigma, evaluations, landed) and, landed,
+    leaves the landing state, with y set to 0, in ``out[row]``; not landed (no partial
+    step reached the bed), ``out[row]`` holds the last trial. The pixel field is summed
+    in double precision here.
     """
     todo = np.full(1, row)
     size = np.zeros(state.shape[0])
-    sigma, lo, hi = landing_bracket(state[row, 1], out[row, 1], h[row])
+    y_end, span = landing_span(out[row, 1], below[row, 0], below[row, 2], h[row])
+    sigma, lo, hi = landing_bracket(state[row, 1], y_end, span)
     evals = 0
     used = sigma
+    reached = out[row, 1] <= 0.0  # the whole step ends below the bed
     for _ in range(60):
         size[row] = sigma
         # single=None: the field of one point in double precision, the only one of the
         # bed field's ways compiled here
         evals += _one_step(todo, state, size, a, b, k, first, groups, m, None, work, tmp, out)
         used = sigma
+        reached = reached or out[row, 1] <= 1e-14
         sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row])
         if done:
             break
-    out[row, 1] = 0.0
-    return used, evals
+    if reached:
+        out[row, 1] = 0.0
+    return used, evals, reached
+
+
+@compiled_only
+def mark_stages_below_bed(count, todo, stage, a, s, below):
+    """Note the rows in ``todo[:count]`` whose stage ``s`` input ``stage[r]`` lies at
+    y <= 0, if no earlier stage of the step did: ``below[r, 0] = c_s``, the stage's
+    fraction of the step (sum_m a[s, m]), and ``below[r, 1:]`` that input state;
+    ``below[r, 0] = 0`` (set by the caller at each step's start) is none. ``below`` is
+    (rows, 1 + STATE)."""
+    fraction = 0.0
+    for m in range(s):
+        fraction += a[s, m]
+    for c in range(count):
+        r = todo[c]
+        if below[r, 0] == 0.0 and stage[r, 1] <= 0.0:
+            below[r, 0] = fraction
+            for j in range(STATE):
+                below[r, 1 + j] = stage[r, j]
+
+
+@compiled_only
+def landing_span(y_end, below_fraction, below_y, full):
+    """What the landing search brackets, (height at its end m, its length s): the whole
+    step of ``full`` s when it ends at ``y_end`` <= 0 or evaluated no stage below the bed
+    (``below_fraction`` 0), else the part up to the first stage that was, at height
+    ``below_y``."""
+    if y_end <= 0.0 or below_fraction <= 0.0:
+        return y_end, full
+    return below_y, below_fraction * full
 
 
 @compiled_only
@@ -391,6 +431,8 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
     stage = np.empty((size, STATE))
     k = np.empty((size, width, STATE))
     err = np.zeros(size)
+    below = np.zeros((size, 1 + STATE))  # the first stage of a step evaluated below the bed
+    whole = np.empty(STATE)  # a step that evaluated one: kept while it is searched
     clocks, alive, fresh, active, todo, stopped = block_rows(size, dt)
     tau, h, step, last, n, evals, limit_steps = clocks
     work = field_scratch(size, m[4])
@@ -423,11 +465,16 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
         # (one call of the right-hand side for every stage: each call site is a copy of the
         # composed laws in the compiled code)
         first_rows, first_count = first_stages(count, active, fresh, fsal, todo, evals)
+        if locate is not None:
+            for c in range(count):
+                below[active[c], 0] = 0.0
         for s in range(width):
             if s == 0:
                 rows, rows_count, at = first_rows, first_count, state
             elif s < stages:
                 stage_inputs(count, active, state, k, a, s, step, stage)
+                if locate is not None:
+                    mark_stages_below_bed(count, active, stage, a, s, below)
                 rows, rows_count, at = active, count, stage
             else:  # first same as last: the next step's first stage, at the new state
                 combine(count, active, state, k, b, step, new)
@@ -459,15 +506,21 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
                 tau[r] = n[r] * dt
                 t1 = tau[r]
             else:
-                if new[r, 1] <= 0.0:
-                    sigma, extra = _locate_landing(r, state, step, a, b, k, lo, groups, m,
-                                                   work, stage, new)
+                if new[r, 1] <= 0.0 or below[r, 0] > 0.0:
+                    for j in range(STATE):
+                        whole[j] = new[r, j]
+                    sigma, extra, landed = _locate_landing(r, state, step, a, b, k, lo, groups,
+                                                           m, work, stage, new, below)
                     evals[r] += extra
-                    if record:
-                        sample_count[i] = record_samples(state, new, r, t0, t0 + sigma,
-                                                         interval, samples, i, sample_count[i])
-                    finish(i, new, r, t0 + sigma, n[r], evals[r], _LANDED, out, alive)
-                    continue
+                    if landed:
+                        if record:
+                            sample_count[i] = record_samples(state, new, r, t0, t0 + sigma,
+                                                             interval, samples, i,
+                                                             sample_count[i])
+                        finish(i, new, r, t0 + sigma, n[r], evals[r], _LANDED, out, alive)
+                        continue
+                    for j in range(STATE):  # no partial step reached the bed
+                        new[r, j] = whole[j]
                 tau[r] = time_limit[i] if last[r] else t0 + step[r]
                 t1 = t0 + step[r]
             if record:

@@ -192,6 +192,7 @@ def run_many(scenario: Any, initial: np.ndarray, release_time: np.ndarray, end_t
     groups = np.zeros(count, dtype=np.int64)
     k = np.zeros((count, stages, 7))
     inputs = np.empty((count, 7))
+    below = np.zeros((count, 8))  # the first stage of a step evaluated below the bed
     new = np.empty((count, 7))
     steps_h = np.full(count, h)
     after = np.empty((count, 8))
@@ -292,7 +293,7 @@ def run_many(scenario: Any, initial: np.ndarray, release_time: np.ndarray, end_t
                 use = method if method != "auto" else choose_method(flying, flying + deposited)
                 sums[use] += 1
             compiled.stage(s, flying, state, k, a, steps_h, inputs, groups, model.arrays,
-                           single, work, radius, contacts, deposits, grid)
+                           single, work, radius, contacts, deposits, grid, below)
             if interactions and use == "direct":
                 current = state if s == 0 else inputs
                 pool.run(lambda lo, hi, s=s, c=current, d=deposits, f=scale, nf=flying: (
@@ -312,7 +313,7 @@ def run_many(scenario: Any, initial: np.ndarray, release_time: np.ndarray, end_t
         compiled.finish_step(flying, todo, state, k, b, steps_h, new)
         compiled.settle(flying, state, new, k, h, radius, level, radius, deposits, grid, stack,
                         not rest, rest, scenario.contact.rest_speed, rest_accel, calm,
-                        CALM_STEPS, domain2, after, code, partner)
+                        CALM_STEPS, domain2, after, code, partner, below)
         live = ids[:flying]
         out.steps[live] += 1
         out.evaluations[live] += stages

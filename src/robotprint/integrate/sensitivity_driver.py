@@ -42,6 +42,8 @@ from robotprint.integrate.driver import (
     first_stages,
     landing_bracket,
     landing_newton,
+    landing_span,
+    mark_stages_below_bed,
     stage_inputs,
     start_checks,
     step_control,
@@ -362,12 +364,15 @@ def _one_step(todo, state, dstate, h, dh, a, b, k, dk, first, groups, m, sens, t
 
 @njit(error_model="numpy")
 def _locate_landing(row, state, dstate, h, a, b, k, dk, first, groups, m, sens, work, tmp,
-                    dtmp, out, dout, dsigma):
-    """The forward driver's landing search (the same iterates), then the landing step's
-    derivatives with sigma as the extra direction D: ``dsigma[d] = -dy_d / dy_sigma``.
+                    dtmp, out, dout, dsigma, below):
+    """The forward driver's landing search (the same iterates, over the same span), then
+    the landing step's derivatives with sigma as the extra direction D: ``dsigma[d] =
+    -dy_d / dy_sigma``.
 
     Leaves the landing state (y = 0) and its total derivatives in ``out[row]``,
-    ``dout[row]``; returns (sigma, evaluations).
+    ``dout[row]``; returns (sigma, evaluations, landed). Not landed (a step that only
+    evaluated a stage below the bed, and no partial step reached it), ``out[row]`` holds
+    the last trial and ``dout[row]`` is left as it was.
     """
     todo = np.full(1, row)
     size = np.zeros(state.shape[0])
@@ -375,17 +380,22 @@ def _locate_landing(row, state, dstate, h, a, b, k, dk, first, groups, m, sens, 
     # flags computed at run time: Numba compiles a callee anew for each constant argument
     with_tangents = dstate.shape[2] > 0
     without = not with_tangents
-    sigma, lo, hi = landing_bracket(state[row, 1], out[row, 1], h[row])
+    y_end, span = landing_span(out[row, 1], below[row, 0], below[row, 2], h[row])
+    sigma, lo, hi = landing_bracket(state[row, 1], y_end, span)
     evals = 0
     used = sigma
+    reached = out[row, 1] <= 0.0  # the whole step ends below the bed
     for _ in range(60):
         size[row] = sigma
         evals += _one_step(todo, state, dstate, size, dsize, a, b, k, dk, first, groups, m,
                            sens, without, work, tmp, dtmp, out, dout)
         used = sigma
+        reached = reached or out[row, 1] <= 1e-14
         sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row])
         if done:
             break
+    if not reached:
+        return used, evals, False
     size[row] = used
     last = dstate.shape[2] - 1
     dsize[row, last] = 1.0
@@ -398,7 +408,7 @@ def _locate_landing(row, state, dstate, h, a, b, k, dk, first, groups, m, sens, 
             dout[row, j, d] += dout[row, j, last] * dsigma[d]
         dout[row, 1, d] = 0.0
     out[row, 1] = 0.0
-    return used, evals
+    return used, evals, True
 
 
 # ---- the block driver ---------------------------------------------------------------------------
@@ -451,6 +461,8 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
     dk = np.zeros((size, width, STATE, d1))
     err = np.zeros(size)
     derr = np.zeros((size, d1))
+    below = np.zeros((size, 1 + STATE))  # the first stage of a step evaluated below the bed
+    whole = np.empty(STATE)  # a step that evaluated one: kept while it is searched
     clocks, alive, fresh, active, todo, stopped = block_rows(size, dt)
     tau, h, step, last, n, evals, _ = clocks
     dtau = np.zeros((size, d1))
@@ -492,6 +504,8 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
             break
         # 2. the stages, each for the whole block at once, with their derivatives
         first_rows, first_count = first_stages(count, active, fresh, fsal, todo, evals)
+        for c in range(count):
+            below[active[c], 0] = 0.0
         # one call of _rates for every stage, as in the forward driver (s a variable, not
         # a constant: one signature)
         for s in range(width):
@@ -499,6 +513,7 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
                 rows, rows_count, at, dat = first_rows, first_count, state, dstate
             elif s < stages:
                 stage_inputs(count, active, state, k, a, s, step, stage)
+                mark_stages_below_bed(count, active, stage, a, s, below)
                 _stage_tangents(count, active, k, dstate, dk, a, s, step, dstep, dstage)
                 rows, rows_count, at, dat = active, count, stage, dstage
             else:  # first same as last
@@ -534,15 +549,22 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
                 continue
             n[r] += 1
             t0 = tau[r]
-            if new[r, 1] <= 0.0:
-                sigma, extra = _locate_landing(r, state, dstate, step, a, b, k, dk, lo, groups,
-                                               m, sens, work, stage, dstage, new, dnew, dsigma)
+            if new[r, 1] <= 0.0 or below[r, 0] > 0.0:
+                for j in range(STATE):
+                    whole[j] = new[r, j]
+                sigma, extra, landed = _locate_landing(r, state, dstate, step, a, b, k, dk, lo,
+                                                       groups, m, sens, work, stage, dstage,
+                                                       new, dnew, dsigma, below)
                 evals[r] += extra
-                for d in range(directions):
-                    dtau[r, d] += dsigma[d]
-                code = LANDED if _finite(dnew, r) else FAILED
-                _finish(i, new, dnew, r, t0 + sigma, dtau, n[r], evals[r], code, out, dout, alive)
-                continue
+                if landed:
+                    for d in range(directions):
+                        dtau[r, d] += dsigma[d]
+                    code = LANDED if _finite(dnew, r) else FAILED
+                    _finish(i, new, dnew, r, t0 + sigma, dtau, n[r], evals[r], code, out, dout,
+                            alive)
+                    continue
+                for j in range(STATE):  # no partial step reached the bed
+                    new[r, j] = whole[j]
             tau[r] = time_limit[i] if last[r] else t0 + step[r]
             for d in range(d1):
                 dtau[r, d] = 0.0 if last[r] else dtau[r, d] + dstep[r, d]

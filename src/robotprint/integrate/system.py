@@ -26,7 +26,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from robotprint.integrate.driver import STATE, combine, row_list, stage_inputs
+from robotprint.integrate.driver import (
+    STATE,
+    combine,
+    mark_stages_below_bed,
+    row_list,
+    stage_inputs,
+)
 from robotprint.integrate.recording import record_samples
 from robotprint.integrate.standins import bed_rates, flight_rates  # noqa: F401
 from robotprint.physics.contact import contact_force
@@ -47,7 +53,7 @@ def scratch(size, pixels):
 
 @njit(cache=True, error_model="numpy")
 def stage(s, count, state, k, a, h, inputs, groups, model, single, work, radius, contacts,
-          deposits, grid):
+          deposits, grid, below):
     """Stage ``s`` of a step of the droplets in flight ``state[:count]`` into ``k[:, s]``.
 
     Parameters
@@ -67,14 +73,19 @@ def stage(s, count, state, k, a, h, inputs, groups, model, single, work, radius,
     contacts : (on, pair, fixed, bed, reach_bed, inv_mass): contact forces, if on
     deposits : (x, y, z, q, count): the deposits' centres and charges over 4 pi eps
     grid : the deposits' cell lists (:func:`grid_insert`)
+    below : (n, 1 + 7), written: the first stage of the step whose input lies below the
+        bed, for :func:`settle` (:func:`robotprint.integrate.driver.mark_stages_below_bed`)
 
     The Coulomb field of the other droplets is added by :func:`pair_accelerations`.
     """
     fw, todo = work[0], work[1]
     if s == 0:
         current = state
+        for c in range(count):
+            below[todo[c], 0] = 0.0
     else:
         stage_inputs(count, todo, state, k, a, s, h, inputs)
+        mark_stages_below_bed(count, todo, inputs, a, s, below)
         current = inputs
     codes, table, offsets, factor = model.codes, model.flight, model.flight_offsets, \
         model.field_factor
@@ -347,7 +358,7 @@ def _neighbours_quiet(i, count, new, quiet, code, radius):
 @njit(cache=True, error_model="numpy")
 def settle(count, state, new, k, h, limits, level, radius, deposits, grid, stack, locate,
            rest, rest_speed, rest_accel, calm, needed, radius2_domain, out_state, code,
-           partner):
+           partner, below):
     """After a step: what became of each droplet in flight.
 
     With ``rest``, a droplet comes to rest once it has been quiet (touching, slower than
@@ -361,8 +372,15 @@ def settle(count, state, new, k, h, limits, level, radius, deposits, grid, stack
     3 failed (a non-finite state, or with ``rest`` a centre below the bed's plane, sunk
     deeper than its radius: the contact is too soft for its landing, and the pixels'
     field there is not the bed's; ``out_state[i]`` keeps the step's start).
+
+    A step whose path touches nothing but which evaluated a stage below the bed
+    (``below[i, 0]`` > 0, from :func:`stage`), beside a pixel whose field there is huge
+    and points back up, is looked at again on the cubic Hermite path from its start to
+    that stage's input state, over the stage's fraction of the step: the whole step's end
+    may have been thrown far from where the droplet met the bed.
     """
     point = np.empty(3)
+    reached = np.ascontiguousarray(below[:, 1:])  # the same layout as new
     quiet = np.zeros(count, dtype=np.bool_)
     if rest:
         for i in range(count):
@@ -382,16 +400,21 @@ def settle(count, state, new, k, h, limits, level, radius, deposits, grid, stack
             continue
         code[i] = -1
         if locate:
-            s, p = first_contact(state, new, i, h, level, radius, deposits, grid, stack)
+            end, span = new, 1.0
+            s, p = first_contact(state, end, i, h, level, radius, deposits, grid, stack)
+            if p == -2 and below[i, 0] > 0.0:
+                end, span = reached, below[i, 0]
+                s, p = first_contact(state, end, i, span * h, level, radius, deposits, grid,
+                                     stack)
             if p != -2:
-                _hermite(state, new, i, h, s, point)
+                _hermite(state, end, i, span * h, s, point)
                 for j in range(3):
                     out_state[i, j] = point[j]
                 for j in range(3, STATE):
-                    out_state[i, j] = (1.0 - s) * state[i, j] + s * new[i, j]
+                    out_state[i, j] = (1.0 - s) * state[i, j] + s * end[i, j]
                 if p == -1:
                     out_state[i, 1] = level
-                out_state[i, STATE] = s
+                out_state[i, STATE] = s * span
                 code[i] = 0
                 partner[i] = p
                 continue
