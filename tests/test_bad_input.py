@@ -453,6 +453,25 @@ def test_overflowing_temperatures_reach_no_result_as_nan(workdir, monkeypatch, c
     assert not (workdir / "o").exists()
 
 
+def test_droplets_that_could_not_be_integrated_are_named_in_a_warning(workdir, monkeypatch,
+                                                                      capsys):
+    """24 steps are too few for some of dopri5's flights: those droplets fail, the others
+    land, and the run says how many failed and why, in one line, and still writes."""
+    import robotprint as rp
+    from robotprint.integrate.status import FAILED_CAUSES
+
+    code, out, err = run_cli(["simulate", "assignment", "--out", "o", *SMALL,
+                              "--set", "numerics.max_steps=24", "--no-compare",
+                              "--no-figures"], monkeypatch, capsys)
+    outcomes = rp.Result.load(workdir / "o").summary()["outcomes"]
+    failed = outcomes.get("integration failed", 0)
+    assert code == 0 and 0 < failed < sum(outcomes.values())
+    assert err.splitlines() == [
+        f"robotprint: warning: {failed} droplets could not be integrated ({FAILED_CAUSES}); "
+        "they are reported as 'integration failed'"]
+    assert f"{failed} integration failed" in out
+
+
 def test_late_bad_input_removes_the_folders_the_run_made_and_only_those(
         workdir, monkeypatch, capsys):
     """The scheduler is found unreachable after the folder is taken: the run undoes
