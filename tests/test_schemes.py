@@ -314,7 +314,21 @@ def test_a_fixed_step_that_reaches_below_the_bed_beside_a_pixel_lands_the_drople
                                               settings_for(assignment.numerics))
     np.testing.assert_array_equal(tangent.final, rk4.final)
     np.testing.assert_array_equal(tangent.flight_time, rk4.flight_time)
-    assert np.isfinite(derivatives.final).all()
+    # and its derivatives are those of the landings the forward driver computes (central
+    # differences of it, 0.1 um apart; within 2 %): also for a landing search that
+    # Newton's trials alone would not have ended (they circle the root beside a pixel)
+    shifted = []
+    for sign in (1.0, -1.0):
+        moved = droplets.initial.copy()
+        moved[:, 0] += sign * 1e-7
+        shifted.append(integrate(model, SCHEMES["rk4"], Droplets(moved, droplets.time_limit,
+                                                                  droplets.group),
+                                 settings_for(assignment.numerics)))
+    for got, plus, minus in ((derivatives.flight_time[:, 0], shifted[0].flight_time,
+                              shifted[1].flight_time),
+                             (derivatives.final[:, 0, 0], shifted[0].final[:, 0],
+                              shifted[1].final[:, 0])):
+        np.testing.assert_allclose(got, (plus - minus) / 2e-7, rtol=0.02, atol=1e-9)
     # the many-body driver looks at such a step again on the path to that stage's input
     together = run_many(assignment.with_overrides({"numerics.scheme": "rk4"}),
                         droplets.initial, np.zeros(droplets.initial.shape[0]), 0.2).outcome

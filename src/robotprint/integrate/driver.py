@@ -17,11 +17,12 @@ not interact, so each is followed in its own flight time):
   no NaN or infinity leaves the driver;
 - (``locate`` landing:) a step that ends at y <= 0 is retaken from its start with the
   size sigma that ends on y = 0, found by safeguarded Newton iteration on y(sigma) with
-  dy/dsigma = vy; the landing state is that partial step, with y = 0 exactly. A step
-  that ends above the bed but evaluated one of its stages at y <= 0 (beside a pixel,
-  whose field there is huge and points back up: a fixed step could throw the droplet
-  metres away) is searched the same way over its part up to that stage; it lands if a
-  partial step reaches the bed, and stands as taken if none does;
+  dy/dsigma = vy (bisection once :data:`NEWTON_TRIALS` trials have not converged); the
+  landing state is that partial step, with y = 0 exactly. A step that ends above the bed
+  but evaluated one of its stages at y <= 0 (beside a pixel, whose field there is huge
+  and points back up: a fixed step could throw the droplet metres away) is searched the
+  same way over its part up to that stage; it lands if a partial step reaches the bed,
+  and if none does the search's last partial step is the step taken;
 - a droplet farther than ``domain_radius`` from the origin has left the domain;
 - once its block is done, a droplet that landed too hot for its cooling on the bed to be
   followed (:func:`fail_too_hot`) is failed;
@@ -51,6 +52,13 @@ from robotprint.jit import compiled_inline, compiled_only
 from robotprint.physics.coulomb import bed_field, field_scratch
 
 STATE = 7
+
+#: Newton trials of the landing search before it bisects: where the pixel's field changes
+#: the path within the step, the end velocity is a poor slope dy/dsigma and Newton's
+#: trials can circle the root.
+NEWTON_TRIALS = 20
+#: Trials in all: bisection then narrows any bracket to 1e-15 of the step.
+LANDING_TRIALS = NEWTON_TRIALS + 60
 
 #: Longest step of the on-bed cooling, s (it relaxes over 0.1-1 s; RK4 is exact to
 #: about 1e-9 K at this step).
@@ -208,8 +216,8 @@ def _locate_landing(row, state, h, a, b, k, first, groups, m, work, tmp, out, be
     y <= 0, or ``below[row]`` names the first of its stages evaluated at y <= 0
     (:func:`mark_stages_below_bed`). Returns (sigma, evaluations, landed) and, landed,
     leaves the landing state, with y set to 0, in ``out[row]``; not landed (no partial
-    step reached the bed), ``out[row]`` holds the last trial. The pixel field is summed
-    in double precision here.
+    step reached the bed), ``out[row]`` holds the last trial, a step of sigma s that
+    ends above the bed. The pixel field is summed in double precision here.
     """
     todo = np.full(1, row)
     size = np.zeros(state.shape[0])
@@ -218,14 +226,15 @@ def _locate_landing(row, state, h, a, b, k, first, groups, m, work, tmp, out, be
     evals = 0
     used = sigma
     reached = out[row, 1] <= 0.0  # the whole step ends below the bed
-    for _ in range(60):
+    for trial in range(LANDING_TRIALS):
         size[row] = sigma
         # single=None: the field of one point in double precision, the only one of the
         # bed field's ways compiled here
         evals += _one_step(todo, state, size, a, b, k, first, groups, m, None, work, tmp, out)
         used = sigma
         reached = reached or out[row, 1] <= 1e-14
-        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row])
+        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row],
+                                             trial < NEWTON_TRIALS)
         if done:
             break
     if reached:
@@ -272,13 +281,14 @@ def landing_bracket(y_start, y_end, full):
 
 
 @compiled_only
-def landing_newton(y, vy, sigma, lo, hi, full):
+def landing_newton(y, vy, sigma, lo, hi, full, newton):
     """One safeguarded Newton step on y(sigma) = 0 for a step that ends below the bed.
 
     ``y`` and ``vy`` are the height (m) and vertical velocity (m/s) at the end of the
     partial step of size ``sigma`` (s); ``[lo, hi]`` brackets the root within the whole
     step ``full``. Returns (next sigma, lo, hi, done): done when |y| <= 1e-14 m or the
-    bracket is below 1e-15 of the step; a Newton trial outside the bracket is bisected.
+    bracket is below 1e-15 of the step; a Newton trial outside the bracket, or any trial
+    when ``newton`` is False, is bisected.
     """
     if y > 0.0:
         lo = sigma
@@ -286,7 +296,7 @@ def landing_newton(y, vy, sigma, lo, hi, full):
         hi = sigma
     if abs(y) <= 1e-14 or hi - lo <= 1e-15 * full:
         return sigma, lo, hi, True
-    trial = sigma - y / vy if vy != 0.0 else 0.5 * (lo + hi)
+    trial = sigma - y / vy if newton and vy != 0.0 else 0.5 * (lo + hi)
     if not (lo < trial < hi):
         trial = 0.5 * (lo + hi)
     return trial, lo, hi, False
@@ -432,7 +442,6 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
     k = np.empty((size, width, STATE))
     err = np.zeros(size)
     below = np.zeros((size, 1 + STATE))  # the first stage of a step evaluated below the bed
-    whole = np.empty(STATE)  # a step that evaluated one: kept while it is searched
     clocks, alive, fresh, active, todo, stopped = block_rows(size, dt)
     tau, h, step, last, n, evals, limit_steps = clocks
     work = field_scratch(size, m[4])
@@ -502,13 +511,12 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
                 continue
             n[r] += 1
             t0 = tau[r]
+            cut = 0.0  # > 0: the step taken is this part of the step, s
             if locate is None:
                 tau[r] = n[r] * dt
                 t1 = tau[r]
             else:
                 if new[r, 1] <= 0.0 or below[r, 0] > 0.0:
-                    for j in range(STATE):
-                        whole[j] = new[r, j]
                     sigma, extra, landed = _locate_landing(r, state, step, a, b, k, lo, groups,
                                                            m, work, stage, new, below)
                     evals[r] += extra
@@ -519,20 +527,26 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
                                                              sample_count[i])
                         finish(i, new, r, t0 + sigma, n[r], evals[r], _LANDED, out, alive)
                         continue
-                    for j in range(STATE):  # no partial step reached the bed
-                        new[r, j] = whole[j]
-                tau[r] = time_limit[i] if last[r] else t0 + step[r]
-                t1 = t0 + step[r]
+                    if not finite_row(new, r):
+                        finish(i, state, r, tau[r], n[r], evals[r], _FAILED, out, alive)
+                        continue
+                    cut = sigma  # no partial step reached the bed: the last one is taken
+                if cut > 0.0:
+                    tau[r] = t0 + cut
+                    t1 = tau[r]
+                else:
+                    tau[r] = time_limit[i] if last[r] else t0 + step[r]
+                    t1 = t0 + step[r]
             if record:
                 sample_count[i] = record_samples(state, new, r, t0, t1, interval, samples, i,
                                                  sample_count[i])
             if adaptive:  # a fixed step moves every row on: the arrays swap below
                 for j in range(STATE):
                     state[r, j] = new[r, j]
-            if fsal:
+            if fsal and cut == 0.0:  # the whole step's last stage is the next one's first
                 for j in range(STATE):
                     k[r, 0, j] = k[r, stages, j]
-            fresh[r] = fsal
+            fresh[r] = fsal and cut == 0.0
             if new[r, 0] ** 2 + new[r, 1] ** 2 + new[r, 2] ** 2 > radius2:
                 finish(i, new, r, tau[r], n[r], evals[r], _LEFT_DOMAIN, out, alive)
         if not adaptive:  # every row still in flight took its step: new is the state

@@ -32,6 +32,8 @@ import numpy as np
 from numba import njit
 
 from robotprint.integrate.driver import (
+    LANDING_TRIALS,
+    NEWTON_TRIALS,
     STATE,
     block_rows,
     combine,
@@ -363,16 +365,17 @@ def _one_step(todo, state, dstate, h, dh, a, b, k, dk, first, groups, m, sens, t
 
 
 @njit(error_model="numpy")
-def _locate_landing(row, state, dstate, h, a, b, k, dk, first, groups, m, sens, work, tmp,
-                    dtmp, out, dout, dsigma, below):
+def _locate_landing(row, state, dstate, h, dh, a, b, k, dk, first, groups, m, sens, work,
+                    tmp, dtmp, out, dout, dsigma, below):
     """The forward driver's landing search (the same iterates, over the same span), then
     the landing step's derivatives with sigma as the extra direction D: ``dsigma[d] =
     -dy_d / dy_sigma``.
 
     Leaves the landing state (y = 0) and its total derivatives in ``out[row]``,
     ``dout[row]``; returns (sigma, evaluations, landed). Not landed (a step that only
-    evaluated a stage below the bed, and no partial step reached it), ``out[row]`` holds
-    the last trial and ``dout[row]`` is left as it was.
+    evaluated a stage below the bed, and no partial step reached it), ``out[row]`` and
+    ``dout[row]`` hold the last trial, the step taken, with its derivatives as a fixed
+    part sigma / h of the step (``dh``: the step's derivatives).
     """
     todo = np.full(1, row)
     size = np.zeros(state.shape[0])
@@ -385,19 +388,24 @@ def _locate_landing(row, state, dstate, h, a, b, k, dk, first, groups, m, sens, 
     evals = 0
     used = sigma
     reached = out[row, 1] <= 0.0  # the whole step ends below the bed
-    for _ in range(60):
+    for trial in range(LANDING_TRIALS):
         size[row] = sigma
         evals += _one_step(todo, state, dstate, size, dsize, a, b, k, dk, first, groups, m,
                            sens, without, work, tmp, dtmp, out, dout)
         used = sigma
         reached = reached or out[row, 1] <= 1e-14
-        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row])
+        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row],
+                                             trial < NEWTON_TRIALS)
         if done:
             break
-    if not reached:
-        return used, evals, False
     size[row] = used
     last = dstate.shape[2] - 1
+    if not reached:
+        for d in range(last + 1):
+            dsize[row, d] = used / h[row] * dh[row, d]
+        _one_step(todo, state, dstate, size, dsize, a, b, k, dk, first, groups, m, sens,
+                  with_tangents, work, tmp, dtmp, out, dout)
+        return used, evals, False
     dsize[row, last] = 1.0
     _one_step(todo, state, dstate, size, dsize, a, b, k, dk, first, groups, m, sens,
               with_tangents, work, tmp, dtmp, out, dout)
@@ -462,7 +470,6 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
     err = np.zeros(size)
     derr = np.zeros((size, d1))
     below = np.zeros((size, 1 + STATE))  # the first stage of a step evaluated below the bed
-    whole = np.empty(STATE)  # a step that evaluated one: kept while it is searched
     clocks, alive, fresh, active, todo, stopped = block_rows(size, dt)
     tau, h, step, last, n, evals, _ = clocks
     dtau = np.zeros((size, d1))
@@ -549,12 +556,11 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
                 continue
             n[r] += 1
             t0 = tau[r]
+            cut = 0.0  # > 0: the step taken is this part of the step, s (as forward)
             if new[r, 1] <= 0.0 or below[r, 0] > 0.0:
-                for j in range(STATE):
-                    whole[j] = new[r, j]
-                sigma, extra, landed = _locate_landing(r, state, dstate, step, a, b, k, dk, lo,
-                                                       groups, m, sens, work, stage, dstage,
-                                                       new, dnew, dsigma, below)
+                sigma, extra, landed = _locate_landing(r, state, dstate, step, dstep, a, b, k,
+                                                       dk, lo, groups, m, sens, work, stage,
+                                                       dstage, new, dnew, dsigma, below)
                 evals[r] += extra
                 if landed:
                     for d in range(directions):
@@ -563,21 +569,29 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
                     _finish(i, new, dnew, r, t0 + sigma, dtau, n[r], evals[r], code, out, dout,
                             alive)
                     continue
-                for j in range(STATE):  # no partial step reached the bed
-                    new[r, j] = whole[j]
-            tau[r] = time_limit[i] if last[r] else t0 + step[r]
-            for d in range(d1):
-                dtau[r, d] = 0.0 if last[r] else dtau[r, d] + dstep[r, d]
+                if not finite_row(new, r) or not _finite(dnew, r):
+                    _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], FAILED, out,
+                            dout, alive)
+                    continue
+                cut = sigma
+            if cut > 0.0:
+                tau[r] = t0 + cut
+                for d in range(d1):
+                    dtau[r, d] += cut / step[r] * dstep[r, d]
+            else:
+                tau[r] = time_limit[i] if last[r] else t0 + step[r]
+                for d in range(d1):
+                    dtau[r, d] = 0.0 if last[r] else dtau[r, d] + dstep[r, d]
             for j in range(STATE):
                 state[r, j] = new[r, j]
                 for d in range(d1):
                     dstate[r, j, d] = dnew[r, j, d]
-            if fsal:
+            if fsal and cut == 0.0:
                 for j in range(STATE):
                     k[r, 0, j] = k[r, stages, j]
                     for d in range(d1):
                         dk[r, 0, j, d] = dk[r, stages, j, d]
-            fresh[r] = fsal
+            fresh[r] = fsal and cut == 0.0
             if state[r, 0] ** 2 + state[r, 1] ** 2 + state[r, 2] ** 2 > radius2:
                 _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], LEFT_DOMAIN, out,
                         dout, alive)
