@@ -282,6 +282,30 @@ def test_droplets_still_in_flight_at_the_end_keep_their_flight_temperature():
     np.testing.assert_allclose(theta, point.final_temperature[flying], rtol=0, atol=1e-9)
 
 
+def test_droplets_that_land_together_may_touch_more_than_twelve_deposits():
+    """40 droplets released at one point land in the same step on one spot, each
+    overlapping the 39 others (droplets landing in one step do not see each other), so a
+    deposit touches more than the 12 spheres that fit around one without overlapping. The
+    touching pairs are those of a brute-force count of the deposits' centres within
+    2R (1 + TOUCH) (before: an IndexError past 12 a deposit)."""
+    from robotprint.integrate.many import TOUCH
+
+    sc = rp.load_scenario("assignment", ["physics.deposition=stack", "numerics.scheme=rk4",
+                                         "physics.electric=off"])
+    count = 40
+    initial = np.tile([0.1, 0.01, 0.0, 0.0, -1.0, 0.0, 400.0], (count, 1))
+    many = run_many(sc, initial, np.zeros(count), 0.05)
+    assert (many.outcome.status == LANDED).all()
+    centres = many.outcome.final[:, :3]
+    radius = rp.droplet_properties(sc).radius
+    gap = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    expected = {(i, j) for i in range(count) for j in range(i)
+                if gap[i, j] <= 2 * radius * (1 + TOUCH)}
+    found = {tuple(sorted(map(int, pair), reverse=True)) for pair in many.pairs}
+    assert len(expected) > 12 * count and found == expected
+    assert len(many.pairs) == len(found)  # each pair once
+
+
 def test_interactions_shift_the_assignments_landings_by_little():
     sc = rp.load_scenario("assignment", ["numerics.duration=0.2", "numerics.settling_time=0.4",
                                          "numerics.scheme=rk4"])

@@ -217,7 +217,7 @@ def run_many(scenario: Any, initial: np.ndarray, release_time: np.ndarray, end_t
     cells = int(math.ceil(extent / cell)) + 2
     grid = (np.full(cells * cells, -1, dtype=np.int64), np.full(count, -1, dtype=np.int64),
             -0.5 * cells * cell, 1.0 / cell, cells)
-    pairs = np.zeros((12 * count + 16, 2), dtype=np.int64)  # a sphere touches at most 12
+    pairs = np.zeros((12 * count + 16, 2), dtype=np.int64)  # grown if need be (_touching)
     pair_count = 0
     if stack:
         contact = pack_contact(scenario, mass)
@@ -349,7 +349,7 @@ def run_many(scenario: Any, initial: np.ndarray, release_time: np.ndarray, end_t
                 if stack:
                     compiled.grid_insert(d, after[r, 0], after[r, 2], grid)
                     on_bed_d[d] = after[r, 1] <= radius * (1.0 + TOUCH)
-                    pair_count = _touching(d, dep, grid, radius, pairs, pair_count)
+                    pairs, pair_count = _touching(d, dep, grid, radius, pairs, pair_count)
                     theta[d, 0] = after[r, 6]
                     position[d] = after[r, :3]
                     joined[d] = at
@@ -439,8 +439,12 @@ def _capacity(release_time: np.ndarray, end_time: float, interval: float) -> int
 
 
 def _touching(d: int, dep: list, grid: tuple, radius: float, pairs: np.ndarray,
-              count: int) -> int:
-    """Add the pairs (d, e) of deposits that touch the new deposit d; return the count."""
+              count: int) -> tuple[np.ndarray, int]:
+    """Add the pairs (d, e) of deposits that touch the new deposit d; return the pairs
+    (the same array, or a longer copy when it was full) and their count.
+
+    A sphere touches at most 12 others without overlapping, but droplets that land in the
+    same step do not see each other and may overlap, so a deposit can touch more."""
     head, nxt, x0, inv_cell, cells = grid
     x, y, z = dep[0][d], dep[1][d], dep[2][d]
     reach2 = (2.0 * radius * (1.0 + TOUCH)) ** 2
@@ -452,10 +456,12 @@ def _touching(d: int, dep: list, grid: tuple, radius: float, pairs: np.ndarray,
             while e >= 0:
                 if e != d and ((dep[0][e] - x) ** 2 + (dep[1][e] - y) ** 2
                                + (dep[2][e] - z) ** 2) <= reach2:
+                    if count == pairs.shape[0]:
+                        pairs = np.concatenate([pairs, np.zeros_like(pairs)])
                     pairs[count] = (d, e)
                     count += 1
                 e = nxt[e]
-    return count
+    return pairs, count
 
 
 def _without_conduction(model: Model) -> tuple[Any, float]:
