@@ -340,6 +340,19 @@ def test_a_fixed_step_that_reaches_below_the_bed_beside_a_pixel_lands_the_drople
     assert np.median(error) < 5e-4 and error.max() < 3e-2
 
 
+def test_a_droplet_stopped_at_its_time_limit_after_a_partial_step_ends_on_it(assignment):
+    """Its second step reaches below the bed at a stage beside a pixel and is cut short
+    (a partial step; the search's evaluations show it); the third ends on the limit, and
+    the flight time reported is the limit itself, not a hair short of it."""
+    initial = np.array([[0.31106681343690123, 0.015468350382959087, -0.13351475715144562,
+                         -0.565095859014862, -4.12954399402641, -0.4685218619876008, 398.4]])
+    out = integrate(pack(assignment), SCHEMES["rk4"],
+                    Droplets(initial, np.array([0.003]), np.zeros(1, np.int64)),
+                    settings_for(assignment.numerics))
+    assert out.status[0] == NOT_LANDED and out.steps[0] == 3 and out.evaluations[0] > 12
+    assert out.flight_time[0] == 0.003
+
+
 def test_droplets_that_never_land_are_reported(small):
     sc = small.with_overrides({"extrusion.velocity": [0.0, 30.0, 0.0],
                                "physics.electric": "off", "numerics.duration": 0.01})

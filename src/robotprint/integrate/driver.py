@@ -365,6 +365,7 @@ def start_checks(lo, live, alive, clamp, state, clocks, time_limit, max_steps, d
         else:
             limit = time_limit[i]
             if tau[r] >= limit * (1.0 - 1e-15):
+                tau[r] = limit  # a partial step (see _locate_landing) may end a hair short
                 code = _NOT_LANDED
             elif n[r] >= max_steps:
                 code = _FAILED
