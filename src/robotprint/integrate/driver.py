@@ -221,20 +221,18 @@ def _locate_landing(row, state, h, a, b, k, first, groups, m, work, tmp, out, be
     """
     todo = np.full(1, row)
     size = np.zeros(state.shape[0])
-    y_end, span = landing_span(out[row, 1], below[row, 0], below[row, 2], h[row])
-    sigma, lo, hi = landing_bracket(state[row, 1], y_end, span)
+    sigma, lo, hi, reached = landing_bracket(state[row, 1], out[row, 1], below[row, 0],
+                                             below[row, 2], h[row])
     evals = 0
     used = sigma
-    reached = out[row, 1] <= 0.0  # the whole step ends below the bed
     for trial in range(LANDING_TRIALS):
         size[row] = sigma
         # single=None: the field of one point in double precision, the only one of the
         # bed field's ways compiled here
         evals += _one_step(todo, state, size, a, b, k, first, groups, m, None, work, tmp, out)
         used = sigma
-        reached = reached or out[row, 1] <= 1e-14
-        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row],
-                                             trial < NEWTON_TRIALS)
+        sigma, lo, hi, done, reached = landing_trial(out[row, 1], out[row, 4], sigma, lo, hi,
+                                                     h[row], trial, reached)
         if done:
             break
     if reached:
@@ -261,23 +259,32 @@ def mark_stages_below_bed(count, todo, stage, a, s, below):
 
 
 @compiled_only
-def landing_span(y_end, below_fraction, below_y, full):
-    """What the landing search brackets, (height at its end m, its length s): the whole
-    step of ``full`` s when it ends at ``y_end`` <= 0 or evaluated no stage below the bed
-    (``below_fraction`` 0), else the part up to the first stage that was, at height
-    ``below_y``."""
-    if y_end <= 0.0 or below_fraction <= 0.0:
-        return y_end, full
-    return below_y, below_fraction * full
+def landing_bracket(y_start, y_end, below_fraction, below_y, full):
+    """The landing search's first size, its bracket and whether the step already reached
+    the bed: (sigma, lo, hi, reached), sizes in s.
+
+    For a step of ``full`` s from height ``y_start`` > 0 to ``y_end`` (m): the whole step
+    when it ends at y <= 0 (reached) or evaluated no stage below the bed
+    (``below_fraction`` 0), else its part up to the first stage that was, at height
+    ``below_y``; the first size is where the chord to that end crosses y = 0.
+    """
+    reached = y_end <= 0.0
+    if not reached and below_fraction > 0.0:
+        y_end, full = below_y, below_fraction * full
+    sigma = full * y_start / (y_start - y_end) if y_start > y_end else full
+    return sigma, 0.0, full, reached
 
 
 @compiled_only
-def landing_bracket(y_start, y_end, full):
-    """The landing search's first size and bracket, (sigma, lo, hi) in s, for a step of
-    ``full`` s from height ``y_start`` > 0 to ``y_end`` <= 0 (m): where the chord crosses
-    y = 0, within [0, full]."""
-    sigma = full * y_start / (y_start - y_end) if y_start > y_end else full
-    return sigma, 0.0, full
+def landing_trial(y, vy, sigma, lo, hi, full, trial, reached):
+    """Trial number ``trial`` of the landing search, a partial step of ``sigma`` s that
+    ended at height ``y`` (m) moving at ``vy`` (m/s): the next size by
+    :func:`landing_newton` (Newton for the first :data:`NEWTON_TRIALS` trials, then
+    bisection), and ``reached`` once a trial ends at the bed (y <= 1e-14 m). Returns
+    (next sigma, lo, hi, done, reached)."""
+    reached = reached or y <= 1e-14
+    sigma, lo, hi, done = landing_newton(y, vy, sigma, lo, hi, full, trial < NEWTON_TRIALS)
+    return sigma, lo, hi, done, reached
 
 
 @compiled_only

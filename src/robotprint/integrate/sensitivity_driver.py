@@ -33,7 +33,6 @@ from numba import njit
 
 from robotprint.integrate.driver import (
     LANDING_TRIALS,
-    NEWTON_TRIALS,
     STATE,
     block_rows,
     combine,
@@ -43,8 +42,7 @@ from robotprint.integrate.driver import (
     finite_row,
     first_stages,
     landing_bracket,
-    landing_newton,
-    landing_span,
+    landing_trial,
     mark_stages_below_bed,
     stage_inputs,
     start_checks,
@@ -383,19 +381,17 @@ def _locate_landing(row, state, dstate, h, dh, a, b, k, dk, first, groups, m, se
     # flags computed at run time: Numba compiles a callee anew for each constant argument
     with_tangents = dstate.shape[2] > 0
     without = not with_tangents
-    y_end, span = landing_span(out[row, 1], below[row, 0], below[row, 2], h[row])
-    sigma, lo, hi = landing_bracket(state[row, 1], y_end, span)
+    sigma, lo, hi, reached = landing_bracket(state[row, 1], out[row, 1], below[row, 0],
+                                             below[row, 2], h[row])
     evals = 0
     used = sigma
-    reached = out[row, 1] <= 0.0  # the whole step ends below the bed
     for trial in range(LANDING_TRIALS):
         size[row] = sigma
         evals += _one_step(todo, state, dstate, size, dsize, a, b, k, dk, first, groups, m,
                            sens, without, work, tmp, dtmp, out, dout)
         used = sigma
-        reached = reached or out[row, 1] <= 1e-14
-        sigma, lo, hi, done = landing_newton(out[row, 1], out[row, 4], sigma, lo, hi, h[row],
-                                             trial < NEWTON_TRIALS)
+        sigma, lo, hi, done, reached = landing_trial(out[row, 1], out[row, 4], sigma, lo, hi,
+                                                     h[row], trial, reached)
         if done:
             break
     size[row] = used
