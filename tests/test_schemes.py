@@ -13,6 +13,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import robotprint as rp
+import user_submodels  # noqa: F401  (registers physics.trap = "nan-band")
 from conftest import fit_slope, gravity_only
 from robotprint.errors import InputError
 from robotprint.forward import initial_states
@@ -270,6 +271,37 @@ def test_a_droplet_falling_onto_a_pixel_is_finite_and_reported(assignment):
             assert np.isfinite(res.arrays()[name]).all(), (scheme, name)
         assert set(np.unique(res.status)) <= {LANDED, FAILED}
         assert np.abs(res.landing_position[res.landed][:, [0, 2]] - pixel[[0, 2]]).max() < 1e-9
+
+
+def test_a_landing_step_that_cannot_be_integrated_fails_the_droplet(assignment):
+    """A law is NaN in a band 1e-8 m thick above the bed. The whole steps jump it; the
+    landing search's partial steps end at the bed, and some evaluate their last stage in
+    it. Such a droplet was reported landed with a NaN velocity (with the bed's heat terms
+    off, which otherwise fail it through its NaN rate): 26 of these 200 with rk4, 28 with
+    dopri5, all 200 reported landed. The forward and the tangent driver fail it, and
+    every droplet reported landed is finite (the many-body driver takes no partial steps:
+    it locates a contact on the step's cubic path)."""
+    sc = assignment.with_overrides({
+        "numerics.duration": 0.2, "numerics.settling_time": 0.6, "physics.trap": "nan-band",
+        "physics.conduction": "off", "physics.convection": "off", "physics.radiation": "off",
+        "physics.drag_heating": "off"})
+    model = pack(sc)
+    times, initial = initial_states(sc)
+    droplets = Droplets(initial, sc.end_time() - times, np.zeros(times.size, np.int64))
+    for scheme in ("rk4", "dopri5"):
+        alone = integrate(model, SCHEMES[scheme], droplets, settings_for(sc.numerics))
+        landed = alone.status == LANDED
+        assert landed.sum() > 150 and (alone.status == FAILED).any(), scheme
+        assert set(np.unique(alone.status)) == {LANDED, FAILED}
+        assert np.isfinite(alone.final).all() and np.isfinite(alone.flight_time).all()
+        dinitial = np.zeros((times.size, 7, 1))
+        dinitial[:, 0, 0] = 1.0
+        tangent, derivatives = integrate_tangents(model, SCHEMES[scheme], droplets, dinitial,
+                                                  Tangents.none(model, 1),
+                                                  settings_for(sc.numerics))
+        np.testing.assert_array_equal(tangent.status, alone.status)
+        np.testing.assert_array_equal(tangent.final, alone.final)
+        assert np.isfinite(derivatives.final[landed]).all()
 
 
 def _beside_a_pixel(scenario: rp.Scenario, count: int = 200) -> tuple[np.ndarray, Droplets]:

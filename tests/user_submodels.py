@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 import robotprint as rp
@@ -37,8 +38,21 @@ def pack_gravity_again(scenario, droplet):
     return scenario.fields.gravity
 
 
+@njit
+def nan_band(x, y, z, vx, vy, vz, p):
+    """A sideways acceleration that is NaN less than p[0] m above the bed (the tangent
+    driver calls laws with complex states and parameters too: it compares real parts)."""
+    if 0.0 < y.real < p[0].real:
+        return np.nan, 0.0, 0.0
+    return 0.0, 0.0, 0.0
+
+
+def pack_nan_band(scenario, droplet):
+    return [scenario.custom["nan_band"]]
+
+
 def register() -> None:
-    """Register the three submodels (once)."""
+    """Register the four submodels (once)."""
     from robotprint.physics.registry import SLOTS
 
     if "lift" in SLOTS and "constant" in SLOTS["lift"].options:
@@ -49,6 +63,8 @@ def register() -> None:
                      description="constant heating", parameters={"heating": 10.0})
     rp.register_force("gravity", "user-uniform", gravity_again, pack_gravity_again, 3,
                       description="uniform gravity, as a user would write it")
+    rp.register_force("trap", "nan-band", nan_band, pack_nan_band, 1,
+                      description="NaN just above the bed", parameters={"nan_band": 1e-8})
 
 
 register()

@@ -528,6 +528,9 @@ def _run_block(lo, hi, drops, m, tab, locate, settings, out):
                     sigma, extra, landed = _locate_landing(r, state, step, a, b, k, lo, groups,
                                                            m, work, stage, new, below)
                     evals[r] += extra
+                    if landed and not finite_row(new, r):  # a trial that cannot be integrated
+                        finish(i, state, r, tau[r], n[r], evals[r], _FAILED, out, alive)
+                        continue
                     if landed:
                         if record:
                             sample_count[i] = record_samples(state, new, r, t0, t0 + sigma,

@@ -558,12 +558,11 @@ def _run_block(lo, hi, drops, dinitial, m, sens, tab, settings, out, dout):
                                                        dk, lo, groups, m, sens, work, stage,
                                                        dstage, new, dnew, dsigma, below)
                 evals[r] += extra
-                if landed:
+                if landed and finite_row(new, r) and _finite(dnew, r):
                     for d in range(directions):
                         dtau[r, d] += dsigma[d]
-                    code = LANDED if _finite(dnew, r) else FAILED
-                    _finish(i, new, dnew, r, t0 + sigma, dtau, n[r], evals[r], code, out, dout,
-                            alive)
+                    _finish(i, new, dnew, r, t0 + sigma, dtau, n[r], evals[r], LANDED, out,
+                            dout, alive)
                     continue
                 if not finite_row(new, r) or not _finite(dnew, r):
                     _finish(i, state, dstate, r, tau[r], dtau, n[r], evals[r], FAILED, out,
