@@ -12,7 +12,7 @@ from conftest import gravity_only
 from robotprint.design.problem import FullModelProblem
 from robotprint.design.space import load_design
 from robotprint.freefall import freefall_landing
-from robotprint.integrate import SCHEMES
+from robotprint.integrate import SCHEMES, Droplets, settings_for
 from robotprint.physics.registry import SLOTS, choices
 
 
@@ -203,3 +203,55 @@ def test_a_scenario_choosing_an_option_unregistered_since_is_refused_by_name(ass
         unregister("gravity", "gone")
     with pytest.raises(rp.InputError, match="physics.gravity: 'gone' is not registered"):
         pack(chooser)
+
+
+@njit
+def _compares_heights(x, y, z, vx, vy, vz, p):
+    """A push below p[0] m: compiles for floats, not for complex numbers (y < p[0])."""
+    if y < p[0]:
+        return 1.0, 0.0, 0.0
+    return 0.0, 0.0, 0.0
+
+
+@njit
+def _misspelt(x, y, z, vx, vy, vz, p):
+    return x.imag_part, 0.0, 0.0
+
+
+def test_a_law_that_does_not_compile_is_refused_by_name_before_the_kernels(assignment):
+    """Numba's typing error would surface as a traceback through the composed kernel's
+    generated source; the law is compiled alone first and refused in one line. The
+    tangent driver calls the laws with complex numbers (complex-step derivatives): a law
+    comparing heights compiles for the forward driver only."""
+    from robotprint.integrate.compose import refuse_laws_that_do_not_compile
+    from robotprint.integrate.sensitivities import Tangents, integrate_tangents
+    from robotprint.physics.model import pack
+    from robotprint.physics.registry import composition, unregister
+
+    rp.register_force("push", "below", _compares_heights, lambda scenario, droplet: [0.1], 1)
+    try:
+        sc = assignment.with_overrides({"numerics.duration": 0.01, "physics.push": "below"})
+        laws = composition([sc.physics.model_dump()])
+        refuse_laws_that_do_not_compile(laws, "driver")  # floats: compiles
+        model = pack(sc)
+        droplets = Droplets(np.array([[0.1, 0.2, 0.0, 0.0, -1.0, 0.0, 400.0]]), np.ones(1),
+                            np.zeros(1, np.int64))
+        with pytest.raises(rp.InputError, match=r"^physics.push = 'below': derivatives call "
+                           r"the law with complex128 states and parameters, and it does not "
+                           r"compile for them \(compare real parts.*; Numba: No "
+                           r"implementation of function .*lt\(complex128, complex128\)$"):
+            integrate_tangents(model, SCHEMES["rk4"], droplets, np.zeros((1, 7, 1)),
+                               Tangents.none(model, 1), settings_for(sc.numerics))
+    finally:
+        unregister("push", "below")
+    rp.register_force("typo", "attribute", _misspelt, lambda scenario, droplet: [], 0)
+    try:
+        sc = assignment.with_overrides({"numerics.duration": 0.01, "physics.typo": "attribute"})
+        with pytest.raises(rp.InputError) as refused:
+            rp.simulate(sc)
+        message = str(refused.value)
+        assert message.startswith("physics.typo = 'attribute': the law does not compile for "
+                                  "float64 arguments; Numba: ")
+        assert "imag_part" in message and "\n" not in message
+    finally:
+        unregister("typo", "attribute")

@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
+import inspect
 import os
+import re
 import sys
 import tempfile
 import time
@@ -42,6 +44,7 @@ import numba
 
 from robotprint import atomic
 from robotprint._kernel_cache import source_digest
+from robotprint.errors import InputError
 from robotprint.physics.registry import Composition, SlotLaws, Submodel, qualified_name
 
 _HERE = Path(__file__).resolve().parent
@@ -70,8 +73,72 @@ def kernels(composition: Composition, template: str = "driver",
     key = (composition.digest, template, field)
     module = _LOADED.get(key)
     if module is None:
+        refuse_laws_that_do_not_compile(composition, template)
         module = _LOADED[key] = _load(composition, template, field)
     return module
+
+
+#: The numbers a template calls the laws with: floats, and in the tangent driver complex
+#: numbers too, for the complex-step derivatives of the laws in flight.
+LAW_NUMBERS = {"sensitivity_driver": ("float64", "complex128")}
+_COMPILES: dict[tuple[int, int, str], str] = {}
+
+
+def refuse_laws_that_do_not_compile(composition: Composition, template: str = "driver") -> None:
+    """Raise InputError naming the first user's law of the composition that does not
+    compile for the arguments ``template`` calls it with.
+
+    Numba would otherwise stop the composed kernel's compilation with a traceback through
+    the generated source. A user's law is compiled alone here, once per process, for
+    floats and, where ``template`` needs it, complex numbers (its arguments and its
+    parameters ``p``, a tuple); the package's own laws are left alone (they are tested).
+    """
+    for slot in composition.slots:
+        for _, sub, _ in _acting(slot, None):
+            if sub.builtin or not hasattr(sub.law, "py_func"):
+                continue
+            numbers = LAW_NUMBERS.get(template, ("float64",))
+            if "flight" not in sub.phases:
+                numbers = ("float64",)
+            for number in numbers:
+                reason = _compile_alone(sub, number)
+                if reason and number == "float64":
+                    raise InputError(f"physics.{sub.slot} = '{sub.name}': the law does not "
+                                     f"compile for float64 arguments; Numba: {reason}")
+                if reason:
+                    raise InputError(f"physics.{sub.slot} = '{sub.name}': derivatives call "
+                                     "the law with complex128 states and parameters, and it "
+                                     "does not compile for them (compare real parts, "
+                                     f"y.real < p[0].real, or unregister it); Numba: {reason}")
+
+
+def _compile_alone(sub: Submodel, number: str) -> str:
+    """'' if ``sub.law`` compiles for arguments of type ``number``, else Numba's reason
+    in one line."""
+    key = (id(sub.law), sub.size, number)
+    if key not in _COMPILES:
+        kind = getattr(numba.types, number)
+        count = len(inspect.signature(sub.law.py_func).parameters)
+        p = numba.types.UniTuple(kind, sub.size) if sub.size else numba.types.Tuple(())
+        options = {k: v for k, v in sub.law.targetoptions.items() if k != "nopython"}
+        try:
+            numba.njit(**options)(sub.law.py_func).compile((kind,) * (count - 1) + (p,))
+            _COMPILES[key] = ""
+        except numba.core.errors.TypingError as error:
+            _COMPILES[key] = _first_reason(str(error))
+    return _COMPILES[key]
+
+
+def _first_reason(message: str) -> str:
+    """The first line of a Numba typing error that says what failed."""
+    lines = [line.strip() for line in re.sub(r"\x1b\[[0-9;]*m", "", message).splitlines()]
+    lines = [line for line in lines if line and not line.startswith("Failed in ")]
+    if not lines:
+        return "a typing error"
+    first = lines[0]
+    if first.endswith(":") and len(lines) > 1:
+        first = f"{first} {lines[1]}"
+    return first
 
 
 def source(composition: Composition, template: str = "driver", field: str = "direct") -> str:
