@@ -81,7 +81,7 @@ def kernels(composition: Composition, template: str = "driver",
 #: The numbers a template calls the laws with: floats, and in the tangent driver complex
 #: numbers too, for the complex-step derivatives of the laws in flight.
 LAW_NUMBERS = {"sensitivity_driver": ("float64", "complex128")}
-_COMPILES: dict[tuple[int, int, str], str] = {}
+_COMPILES: dict[tuple[int, int, str], tuple[object, str]] = {}
 
 
 def refuse_laws_that_do_not_compile(composition: Composition, template: str = "driver") -> None:
@@ -115,18 +115,20 @@ def refuse_laws_that_do_not_compile(composition: Composition, template: str = "d
 def _compile_alone(sub: Submodel, number: str) -> str:
     """'' if ``sub.law`` compiles for arguments of type ``number``, else Numba's reason
     in one line."""
-    key = (id(sub.law), sub.size, number)
-    if key not in _COMPILES:
+    key = (id(sub.law), sub.size, number)  # the entry holds the law: the id stays its own
+    known = _COMPILES.get(key)
+    if known is None:
         kind = getattr(numba.types, number)
         count = len(inspect.signature(sub.law.py_func).parameters)
         p = numba.types.UniTuple(kind, sub.size) if sub.size else numba.types.Tuple(())
         options = {k: v for k, v in sub.law.targetoptions.items() if k != "nopython"}
         try:
             numba.njit(**options)(sub.law.py_func).compile((kind,) * (count - 1) + (p,))
-            _COMPILES[key] = ""
+            known = (sub.law, "")
         except numba.core.errors.TypingError as error:
-            _COMPILES[key] = _first_reason(str(error))
-    return _COMPILES[key]
+            known = (sub.law, _first_reason(str(error)))
+        _COMPILES[key] = known
+    return known[1]
 
 
 def _first_reason(message: str) -> str:
