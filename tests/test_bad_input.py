@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import robotprint as rp
 from robotprint import cli
 
 SMALL = ["--set", "numerics.duration=0.03", "--set", "numerics.settling_time=0.5"]
@@ -53,6 +55,7 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "unknown.toml").write_text("[arm]\ncolour = 'red'\n")
     (tmp_path / "both.toml").write_text(
         "[bed]\npattern = 'cross'\npixel_mask = " + json.dumps([[True] * 10] * 10) + "\n")
+    save_target(points * 1e300, tmp_path / "far.npz")
     (tmp_path / "a-file").write_text("keep me\n")
     (tmp_path / "empty.csv").write_text("")
     (tmp_path / "header-only.csv").write_text("x,y,z\n")
@@ -252,6 +255,10 @@ CASES = [
     (["reproduce", "--out", "o", "--seed", "-1"], "--seed"),
     (["reproduce", "--out", "o", "--target", "missing.mat"], "no such file"),
     (["reproduce", "--out", "a-file"], "--out"),
+    (["optimize", "part2", "--target", "far.npz", "--out", "o"],
+     "target: the points lie too far out (up to 1.97e+300 m): the sum of their distances "
+     "from the origin, Pi's denominator, overflows"),
+    (["reproduce", "--out", "o", "--target", "far.npz", "--quick"], "too far out"),
 ]
 
 
@@ -274,6 +281,11 @@ DESIGN_CASES = [
     (BASE.replace("15.0, 16.0", "15.0, nan"), "parameters.arm.rates[0][1]"),
     (BASE.replace("15.0, 16.0", "-inf, inf"), "parameters.arm.rates[0][0]"),
     (BASE.replace("15.0, 16.0", "15, '16'"), "parameters.arm.rates[0][1]"),
+    (BASE.replace("15.0, 16.0", "-1e308, 1e308"), "parameters.arm.rates[0]: bounds must be "
+     "finite with low < high and a finite width"),
+    ('[objective]\nmodel = "full"\n[parameters]\n"bed.pixel_charge" = {bounds = [-1e308, '
+     '1e308]}\n', "parameters.bed.pixel_charge.bounds: must be finite with low < high and a "
+     "finite width"),
     ('[objective]\nmodel = "full"\n[parameters]\n"bed.pixels" = [5.0, 10.0]\n',
      "parameters.bed.pixels: an integer field"),
     ('[objective]\nmodel = "full"\n[parameters]\n"bed.pixels" = [5, 10]\n',
@@ -537,3 +549,31 @@ def test_interrupt_while_the_command_line_loads_says_so(monkeypatch, capsys):
         console.main()
     err = capsys.readouterr().err
     assert done.value.code == 130 and err == "robotprint: interrupted (nothing was written)\n"
+
+
+def test_python_arguments_are_refused_by_name_before_a_folder_is_made(tmp_path):
+    """rp.optimize and rp.simulate check their numbers as the command line does, and a
+    target array with a NaN is refused as a file with one is (it was "every point is at
+    the origin"); nothing is written."""
+    from robotprint.io import course_target
+
+    target = course_target()
+    out = tmp_path / "o"
+    for arguments, words in (({"seed": -1}, "seed: must be a whole number >= 0, got -1"),
+                             ({"seed": 1.5}, "seed: must be a whole number >= 0, got 1.5"),
+                             ({"seed": "3"}, "seed: must be a whole number >= 0, got '3'"),
+                             ({"seed": True}, "seed: must be a whole number >= 0, got True"),
+                             ({"workers": 0}, "workers: must be a whole number >= 1 or None"),
+                             ({"threads": 2.5}, "threads: must be a whole number >= 1 or None")):
+        with pytest.raises(rp.InputError, match=re.escape(words)):
+            rp.optimize("part2", target, out=out, **arguments)
+        assert not out.exists()
+    nan = target.copy()
+    nan[5, 1] = np.nan
+    with pytest.raises(rp.InputError, match=re.escape("target: the points hold non-finite "
+                                                      "values (inf or nan)")):
+        rp.optimize("part2", nan, out=out)
+    assert not out.exists()
+    for threads in (0, -1, True):
+        with pytest.raises(rp.InputError, match="threads: must be a whole number >= 1"):
+            rp.simulate("assignment", threads=threads)

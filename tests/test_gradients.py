@@ -467,3 +467,21 @@ def test_derivatives_refuse_interacting_droplets_and_a_free_softening(tmp_path):
         target = np.ones((design.scenario.release_times().size, 3))
         with pytest.raises(rp.InputError, match=re.escape(words)):
             Derivatives(FullModelProblem(design, target))
+        # before anything is written: the hybrid before its first stage (it ran its GA
+        # and left a checkpoint behind, then was refused)
+        for optimizer in ("gradient", "hybrid"):
+            out = tmp_path / f"out-{optimizer}"
+            with pytest.raises(rp.InputError, match=re.escape(words)):
+                rp.optimize(design, target, optimizer=optimizer, out=out)
+            assert not out.exists()
+    np.savez(tmp_path / "target.npz", landing_position=target)
+    refused = subprocess.run([sys.executable, "-m", "robotprint", "optimize",
+                              str(tmp_path / "design.toml"), "--target",
+                              str(tmp_path / "target.npz"), "--optimizer", "hybrid", "--out",
+                              str(tmp_path / "cli")], capture_output=True, text=True,
+                             timeout=600)
+    assert refused.returncode == 2
+    assert refused.stderr.strip().splitlines() == [
+        "robotprint: error: parameters.bed.softening_length: has no derivative here; fix it, "
+        "or use the ga or cma optimizer"]
+    assert not (tmp_path / "cli").exists()

@@ -7,6 +7,9 @@ with status 2, without a traceback.
 
 from __future__ import annotations
 
+import numbers
+from typing import Any
+
 
 class RobotprintError(Exception):
     """Base class of every error robotprint raises on purpose."""
@@ -23,3 +26,13 @@ class InputError(RobotprintError, ValueError):
 
     def __init__(self, message: str) -> None:
         super().__init__(" ".join(str(message).split()))
+
+
+def check_whole_number(name: str, value: Any, minimum: int, optional: bool = False) -> None:
+    """Refuse a Python argument ``name`` that is not a whole number >= ``minimum`` (None
+    also allowed if ``optional``), with an :class:`InputError` naming it."""
+    if value is None and optional:
+        return
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        allowed = f"a whole number >= {minimum}" + (" or None" if optional else "")
+        raise InputError(f"{name}: must be {allowed}, got {value!r}")

@@ -17,6 +17,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from robotprint.deposits import Deposits
+from robotprint.errors import check_whole_number
 from robotprint.integrate import (
     Droplets,
     Outcome,
@@ -132,6 +133,7 @@ def simulate(
     -------
     Result
     """
+    check_whole_number("threads", threads, 1, optional=True)
     if isinstance(scenario, str | Path):
         scenario = load_scenario(scenario)
     if scheme is not None:

@@ -66,7 +66,8 @@ def load_target(path: str | Path, count: int | None = None) -> np.ndarray:
     ------
     InputError
         Missing, unreadable or empty file, a folder, no ``ri``, wrong shape, wrong count,
-        complex or non-finite values.
+        complex or non-finite values, or points Pi cannot be scored against
+        (:func:`check_target_points`).
     """
     path = Path(path)
     if path.is_dir():
@@ -105,6 +106,7 @@ def load_target(path: str | Path, count: int | None = None) -> np.ndarray:
         raise InputError(f"target: '{path}' holds no points")
     if not np.isfinite(points).all():
         raise InputError(f"target: '{path}' holds non-finite values (inf or nan)")
+    check_target_points(points)
     if count is not None and points.shape[0] != count:
         raise InputError(
             f"target: '{path}' has {points.shape[0]} droplets, the design releases {count}"
@@ -183,6 +185,23 @@ def read_target_meta(path: str | Path) -> dict[str, Any]:
     except Exception:  # no or unreadable meta: nothing is known
         return {}
     return meta if isinstance(meta, dict) else {}
+
+
+def check_target_points(points: np.ndarray) -> None:
+    """Refuse target points (N, 3) m that Pi cannot be scored against, in one line: values
+    that are not finite, points so far out that Pi's denominator (the sum of their
+    distances from the origin) overflows, or every point at the origin (a zero one)."""
+    points = np.asarray(points, dtype=float)
+    if not np.isfinite(points).all():
+        raise InputError("target: the points hold non-finite values (inf or nan)")
+    with np.errstate(over="ignore"):
+        total = float(np.linalg.norm(points, axis=-1).sum())
+    if not math.isfinite(total):
+        raise InputError(f"target: the points lie too far out (up to "
+                         f"{np.abs(points).max():.3g} m): the sum of their distances from the "
+                         "origin, Pi's denominator, overflows")
+    if not total > 0:
+        raise InputError("target: every point is at the origin, so Pi is undefined")
 
 
 def check_target_path(path: str | Path) -> None:

@@ -39,8 +39,8 @@ from robotprint.design.ga import HISTORY_COLUMNS, GAState, read_checkpoint, run_
 from robotprint.design.problem import Problem, make_problem
 from robotprint.design.refine import Refinement, distinct, refine
 from robotprint.design.space import Design, load_design
-from robotprint.errors import InputError
-from robotprint.io import json_safe, load_target, read_target_meta
+from robotprint.errors import InputError, check_whole_number
+from robotprint.io import check_target_points, json_safe, load_target, read_target_meta
 from robotprint.outdir import API, CLI, OutputFolder, Words
 from robotprint.parallel import Distributed, Executor, make_executor
 from robotprint.progress import Progress
@@ -189,8 +189,13 @@ def optimize(
         Bad input, found before anything is written: the design, the target, the
         optimizer, an ``out`` that may not be written into (see ``out``), a ``resume``
         without ``out``, of an optimizer that keeps no checkpoint, or whose checkpoint is
-        missing or of another run.
+        missing or of another run; for the gradient optimizer and the hybrid, a design
+        whose derivatives cannot be computed
+        (:func:`robotprint.design.sensitivity.check_derivatives`).
     """
+    check_whole_number("seed", seed, 0)
+    check_whole_number("threads", threads, 1, optional=True)
+    check_whole_number("workers", workers, 1, optional=True)
     if not isinstance(design, Design):
         design = load_design(design)
     if ga:
@@ -205,6 +210,7 @@ def optimize(
         points = target
     if points.shape != (count, 3):
         raise InputError(f"target: has {points.shape[0]} droplets, the design releases {count}")
+    check_target_points(points)
     if optimizer not in OPTIMIZERS:
         raise InputError(f"optimizer: '{optimizer}' is not {' | '.join(OPTIMIZERS)}")
     if resume and out is None:
@@ -213,6 +219,10 @@ def optimize(
         raise InputError("force: give out, the folder whose earlier run to replace")
     if resume and optimizer not in RESUMABLE:
         raise InputError(f"resume: {NOT_RESUMABLE} (optimizer '{optimizer}' keeps none)")
+    if optimizer in ("gradient", "hybrid"):  # the hybrid's, before its first stage
+        from robotprint.design.sensitivity import check_derivatives
+
+        check_derivatives(design)
     if isinstance(out, OutputFolder) and not out.locked:
         raise ValueError("out: an OutputFolder must be held by its caller (acquire() it)")
     folder = out if isinstance(out, OutputFolder) else None

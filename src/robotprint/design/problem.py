@@ -24,6 +24,7 @@ from robotprint.errors import InputError
 from robotprint.freefall import freefall_costs, landing_from_release
 from robotprint.integrate import Droplets, Outcome, get_scheme, integrate, settings_for
 from robotprint.integrate.many import many_body, run_many
+from robotprint.io import check_target_points
 from robotprint.physics.coulomb import pixel_array
 from robotprint.physics.kinematics import dispenser_state, release_states
 from robotprint.physics.materials import droplet_properties
@@ -55,8 +56,7 @@ class Problem:
         if target.shape != (count, 3):
             raise InputError(f"target: has {target.shape[0]} droplets, the design releases "
                              f"{count}")
-        if not np.linalg.norm(target, axis=1).sum() > 0:
-            raise InputError("target: every point is at the origin, so Pi is undefined")
+        check_target_points(target)
         self.design = design
         self.space: DesignSpace = design.space
         self.target = np.ascontiguousarray(target, dtype=float)

@@ -32,13 +32,22 @@ from typing import Any
 import numpy as np
 
 from robotprint.design.problem import FullModelProblem
+from robotprint.design.space import Design
 from robotprint.errors import InputError
-from robotprint.integrate import Droplets
-from robotprint.integrate.sensitivities import Tangents, check_scheme, integrate_tangents
+from robotprint.integrate import Droplets, get_scheme, settings_for
+from robotprint.integrate.compose import refuse_laws_that_do_not_compile
+from robotprint.integrate.many import many_body
+from robotprint.integrate.sensitivities import (
+    TEMPLATE,
+    Tangents,
+    check_scheme,
+    integrate_tangents,
+)
 from robotprint.physics.coulomb import empty_tree
 from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.physics.kinematics import tip_offset, tip_velocity
 from robotprint.physics.model import Model, ModelArrays, pack
+from robotprint.physics.registry import composition
 from robotprint.scenario import Scenario
 
 #: Scalars that act only through the release states (exact complex-step derivatives).
@@ -105,6 +114,33 @@ class Jacobians:
     status: np.ndarray
 
 
+def check_derivatives(design: Design) -> None:
+    """Refuse a design whose derivatives :class:`Derivatives` cannot compute, in one line
+    naming the field: before a run, so that a gradient optimizer or a hybrid stops before
+    anything is written (the hybrid before its first stage).
+
+    Raises
+    ------
+    InputError
+        Not the full model, droplets that interact, the pixels' softening as a
+        parameter, a scheme with a landing clamp, a single-precision field, or a user's law
+        that does not compile for complex numbers.
+    """
+    if design.spec.objective.model != "full":
+        raise InputError("optimizer: derivatives need the full model (objective.model "
+                         "= 'full')")
+    scenario = design.scenario
+    if many_body(scenario):
+        raise InputError("optimizer: derivatives follow droplets that fly alone; "
+                         "physics.interactions = 'coulomb' or physics.deposition = "
+                         "'stack' needs the ga or cma optimizer")
+    if "bed.softening_length" in design.space.names:
+        raise InputError("parameters.bed.softening_length: has no derivative here; fix "
+                         "it, or use the ga or cma optimizer")
+    check_scheme(get_scheme(scenario.numerics.scheme), settings_for(scenario.numerics))
+    refuse_laws_that_do_not_compile(composition([scenario.physics.model_dump()]), TEMPLATE)
+
+
 class Derivatives:
     """Exact derivatives of a full-model problem's landing points and cost.
 
@@ -125,17 +161,10 @@ class Derivatives:
         if not isinstance(problem, FullModelProblem):
             raise InputError("optimizer: derivatives need the full model (objective.model "
                              "= 'full')")
-        if problem.many:
-            raise InputError("optimizer: derivatives follow droplets that fly alone; "
-                             "physics.interactions = 'coulomb' or physics.deposition = "
-                             "'stack' needs the ga or cma optimizer")
-        if any(name == "bed.softening_length" for name in problem.space.names):
-            raise InputError("parameters.bed.softening_length: has no derivative here; fix "
-                             "it, or use the ga or cma optimizer")
+        check_derivatives(problem.design)
         self.problem = problem
         self.space = problem.space
         self.scenario = problem.design.scenario
-        check_scheme(problem.scheme, problem.settings)
         self.positions, _ = _pixels(self.scenario)
         self.evaluations = 0
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -218,9 +219,9 @@ class DesignFile(_Table):
                 _check_array(name, value)
                 continue
             low, high = value
-            if not low < high:
+            if not (low < high and math.isfinite(high - low)):
                 raise ValueError(f"parameters.{name}: bounds must be finite with low < high "
-                                 f"(got [{low}, {high}])")
+                                 f"and a finite width high - low (got [{low}, {high}])")
         if all(n in self.parameters for n in ARRAY_PARAMETERS) and all(
                 isinstance(self.parameters[n], ArrayParameter) for n in ARRAY_PARAMETERS):
             raise ValueError("parameters: design bed.pixel_charge as a table or "
@@ -236,9 +237,9 @@ def _check_array(name: str, value: ArrayParameter) -> None:
     if name not in ARRAY_PARAMETERS:
         raise ValueError(f"parameters.{name}: only {' and '.join(ARRAY_PARAMETERS)} can be "
                          "tables (a free parameter is otherwise [low, high])")
-    if not low < high:
-        raise ValueError(f"parameters.{name}.bounds: must be finite with low < high (got "
-                         f"[{low}, {high}])")
+    if not (low < high and math.isfinite(high - low)):
+        raise ValueError(f"parameters.{name}.bounds: must be finite with low < high and a "
+                         f"finite width high - low (got [{low}, {high}])")
     if name == "bed.pixel_mask":
         if not 0.0 <= low < high <= 1.0:
             raise ValueError(f"parameters.{name}.bounds: a relaxed mask lies within [0, 1] "
