@@ -484,6 +484,43 @@ def test_droplets_that_could_not_be_integrated_are_named_in_a_warning(workdir, m
     assert f"{failed} integration failed" in out
 
 
+def test_a_study_or_a_design_scored_on_droplets_that_could_not_be_integrated_says_so(
+        workdir, monkeypatch, capsys):
+    """The tolerance study and the full model's optimizer score a droplet that could not be
+    integrated at its last finite state; they said nothing of it (Pi = 3.5 with every
+    droplet failed). Each now counts them and warns in one line."""
+    import robotprint as rp
+    from robotprint.integrate.status import FAILED, FAILED_CAUSES
+
+    few = [*SMALL, "--set", "numerics.max_steps=24"]
+    code, out, err = run_cli(["tolerance", "assignment", "--out", "t", *few, "--samples", "3"],
+                             monkeypatch, capsys)
+    summary = json.loads((workdir / "t" / "tolerance.json").read_text())
+    failed = summary["with"]["failed_droplets"] + summary["without"]["failed_droplets"]
+    sc = rp.load_scenario("assignment", [*SMALL[1::2], "numerics.max_steps=24"])
+    nominal = [np.count_nonzero(rp.simulate(sc, field=field).status == FAILED)
+               for field in (True, False)]
+    assert code == 0 and summary["with"]["failed_droplets"] >= nominal[0] > 0
+    assert summary["without"]["failed_droplets"] >= nominal[1]
+    assert err.splitlines() == [
+        f"robotprint: warning: {failed} droplets of the 8 prints could not be integrated "
+        f"({FAILED_CAUSES}); the study scores them at their last finite states "
+        "(tolerance.json: failed_droplets)"]
+    (workdir / "d.toml").write_text(
+        'name = "few-steps"\nscenario = "assignment"\nset = ["numerics.duration = 0.05", '
+        '"numerics.max_steps = 10", "numerics.scheme = \'seed\'"]\n[objective]\n'
+        'model = "full"\n[parameters]\n"arm.rates[2]" = [8.0, 12.0]\n[ga]\npopulation = 6\n'
+        'parents = 2\ngenerations = 2\n[refine]\nenabled = false\n')
+    target = np.ones((rp.load_scenario("assignment", ["numerics.duration=0.05"])
+                      .release_times().size, 3))
+    result = rp.optimize(str(workdir / "d.toml"), target, out=workdir / "d")
+    best = json.loads((workdir / "d" / "best.json").read_text())
+    count = target.shape[0]
+    assert best["warnings"] == result.warnings == [
+        f"{count} of the best design's {count} droplets did not land ({count} integration "
+        f"failed): Pi scores each at its last state (integration failed: {FAILED_CAUSES})"]
+
+
 def test_late_bad_input_removes_the_folders_the_run_made_and_only_those(
         workdir, monkeypatch, capsys):
     """The scheduler is found unreachable after the folder is taken: the run undoes

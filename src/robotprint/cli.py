@@ -627,6 +627,13 @@ def tolerance(
         typer.echo(f"{setting} the charged bed: median Pi {s[setting]['pi_median']:.3g}, "
                    f"median deviation {s[setting]['deviation_median_m']:.3g} m, on the bed "
                    f"{100 * s[setting]['on_bed_mean']:.0f}%")
+    failed = sum(study.failed.values())
+    if failed:
+        from robotprint.integrate.status import FAILED_CAUSES
+
+        _warn(f"{failed} droplets of the {2 * (samples + 1)} prints could not be integrated "
+              f"({FAILED_CAUSES}); the study scores them at their last finite states "
+              "(tolerance.json: failed_droplets)")
     typer.echo(f"wrote {out}/ ({study.wall_time:.1f} s)")
 
 

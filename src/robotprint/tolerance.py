@@ -20,7 +20,7 @@ import numpy as np
 from robotprint.design.cost import cost
 from robotprint.errors import InputError
 from robotprint.forward import integrate_droplets
-from robotprint.integrate.status import LANDED
+from robotprint.integrate.status import FAILED, LANDED
 from robotprint.physics.kinematics import release_states
 from robotprint.scenario import check_memory
 
@@ -38,6 +38,9 @@ class ToleranceStudy:
         droplet's landing point from where it lands in the unperturbed print (not the
         pattern's spread, which is about the pattern's own mean); the on-bed fraction.
     nominal_on_bed : dict of "with"/"without" -> float
+    failed : dict of "with"/"without" -> int
+        Droplets of the setting's prints (the unperturbed one and the samples) that could
+        not be integrated: they are scored at their last finite states.
     """
 
     scenario: Any
@@ -50,6 +53,7 @@ class ToleranceStudy:
     deviation: dict[str, np.ndarray] = field(default_factory=dict)
     on_bed: dict[str, np.ndarray] = field(default_factory=dict)
     nominal_on_bed: dict[str, float] = field(default_factory=dict)
+    failed: dict[str, int] = field(default_factory=dict)
     wall_time: float = 0.0
 
     def summary(self) -> dict[str, Any]:
@@ -68,6 +72,7 @@ class ToleranceStudy:
                 "deviation_p90_m": float(np.percentile(self.deviation[s], 90)),
                 "on_bed_mean": float(np.mean(self.on_bed[s])),
                 "nominal_on_bed": self.nominal_on_bed[s],
+                "failed_droplets": self.failed[s],
             }
         return out
 
@@ -151,6 +156,7 @@ def tolerance_study(scenario: Any, samples: int = 40, angle_noise: float = 0.01,
         study.deviation[setting] = np.sqrt(np.mean(np.sum((landing[1:] - nominal) ** 2, -1), -1))
         study.on_bed[setting] = inside[1:].mean(axis=1)
         study.nominal_on_bed[setting] = float(inside[0].mean())
+        study.failed[setting] = int(np.count_nonzero(out.status == FAILED))
     study.wall_time = time.perf_counter() - start
     return study
 

@@ -36,10 +36,11 @@ import numpy as np
 from robotprint import atomic, plots
 from robotprint.design.baselines import run_cma, run_de
 from robotprint.design.ga import HISTORY_COLUMNS, GAState, read_checkpoint, run_ga
-from robotprint.design.problem import Problem, make_problem
+from robotprint.design.problem import FullModelProblem, Problem, make_problem
 from robotprint.design.refine import Refinement, distinct, refine
 from robotprint.design.space import Design, load_design
 from robotprint.errors import InputError, check_whole_number
+from robotprint.integrate.status import FAILED, FAILED_CAUSES, LANDED, NAMES
 from robotprint.io import check_target_points, json_safe, load_target, read_target_meta
 from robotprint.outdir import API, CLI, OutputFolder, Words
 from robotprint.parallel import Distributed, Executor, make_executor
@@ -345,6 +346,24 @@ def design_warnings(design: Design, best: dict[str, float],
     return out
 
 
+def unlanded_warning(problem: Any, best: np.ndarray) -> str:
+    """One line on the droplets of the best design (d,) that did not land, for the full
+    model ('' if all land, and for the closed form, where every droplet lands): Pi
+    scores each at its last state, which for a droplet that could not be integrated is
+    not a landing point."""
+    if not isinstance(problem, FullModelProblem):
+        return ""
+    status = np.asarray(problem.outcome(best).status)
+    if (status == LANDED).all():
+        return ""
+    counts = ", ".join(f"{np.count_nonzero(status == code)} {name}"
+                       for code, name in NAMES.items()
+                       if code != LANDED and (status == code).any())
+    why = f" (integration failed: {FAILED_CAUSES})" if (status == FAILED).any() else ""
+    return (f"{np.count_nonzero(status != LANDED)} of the best design's {status.size} "
+            f"droplets did not land ({counts}): Pi scores each at its last state{why}")
+
+
 def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | None,
               resume: bool, optimizer: str, progress: bool, threads: int | None,
               pool: Any, target_meta: dict[str, Any]) -> OptimizeResult:
@@ -451,6 +470,10 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
                              designs_per_second=problem.evaluations / wall if wall > 0 else 0.0,
                              gradient=gradient, cost_relaxed=relaxed, trace=trace)
     outcome.warnings = design_warnings(design, outcome.design, target_meta)
+    unlanded = unlanded_warning(problem.problem,
+                                np.array([outcome.design[n] for n in design.space.names]))
+    if unlanded:
+        outcome.warnings.append(unlanded)
     if not np.isfinite(outcome.cost):
         outcome.warnings.append("no design could be scored (every cost is infinite): check "
                                 "the bounds of the parameters")
