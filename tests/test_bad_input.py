@@ -255,6 +255,7 @@ CASES = [
     (["reproduce", "--out", "o", "--seed", "-1"], "--seed"),
     (["reproduce", "--out", "o", "--target", "missing.mat"], "no such file"),
     (["reproduce", "--out", "a-file"], "--out"),
+    (SIM + ["--frames", "50"], "--frames: sets the frames of --animate and of --export vtk"),
     (["optimize", "part2", "--target", "far.npz", "--out", "o"],
      "target: the points lie too far out (up to 1.97e+300 m): the sum of their distances "
      "from the origin, Pi's denominator, overflows"),

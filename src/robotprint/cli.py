@@ -225,8 +225,9 @@ def simulate(
     export: Annotated[list[str] | None, typer.Option(
         metavar="FORMAT", help="also export: vtk (ParaView series), mat (MATLAB)")] = None,
     frames: Annotated[int | None, typer.Option(
-        metavar="N", help="frames of the animation and of the VTK series (default: 25 per "
-        "second of the run, 2 to 400)")] = None,
+        metavar="N", help="frames of the animation and of the VTK series, 2 to 10000 "
+        "(default: 25 per second of the run, kept within 2 to 400); needs --animate or "
+        "--export vtk")] = None,
     force: ForceOption = False,
 ) -> None:
     """Simulate a printer: where every droplet lands, when, and how hot.
@@ -248,6 +249,9 @@ def simulate(
             raise InputError(f"--animate: '{animation}' is not mp4 | gif")
         if frames is not None and not 2 <= frames <= 10_000:
             raise InputError(f"--frames: must be a whole number in [2, 10000] (got {frames})")
+        if frames is not None and not (animation or "vtk" in exports):
+            raise InputError("--frames: sets the frames of --animate and of --export vtk; "
+                             "give one of them")
         record = recording_interval(sc) if animation or "vtk" in exports else 0.0
         both = compare and not no_field and sc.physics.electric != "off"
         check_memory(sc, record_interval=record, runs=2 if both else 1)
