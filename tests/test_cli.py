@@ -448,6 +448,45 @@ def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path
                             f"{generation} of 200 done")
 
 
+def test_sigterm_ends_a_run_as_ctrl_c_does_with_status_143(tmp_path):
+    """kill (a batch system's time limit) sent SIGTERM's default: the process died with
+    the folder locked, its manifest "running" and a temporary file of a write under way
+    left behind. It now stops as Ctrl-C stops it, and the run resumes."""
+    import signal
+    import time
+
+    design = tmp_path / "slow.toml"
+    design.write_text(SLOW_DESIGN)
+    target = tmp_path / "t.npz"
+    made = run("target", "assignment", "--set", "numerics.duration=0.4", "--set",
+               "numerics.settling_time=0.5", "--out", str(target))
+    assert made.returncode == 0, made.stderr
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "robotprint", "optimize", str(design),
+                             "--target", str(target), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and not (out / "checkpoint.json").exists():
+        time.sleep(0.05)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 143, err
+    lines = err.strip().splitlines()
+    assert lines[-1].startswith("robotprint: interrupted: optimize stopped"), lines
+    assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
+    assert not (out / ".robotprint.lock").exists() and not (out / "best.json").exists()
+    assert not list(out.glob(".*"))  # no temporary file of a write under way
+    resumed = subprocess.Popen([sys.executable, "-m", "robotprint", "optimize", str(design),
+                                "--target", str(target), "--out", str(out), "--resume"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = resumed.stdout.readline()
+    resumed.send_signal(signal.SIGTERM)
+    resumed.communicate(timeout=300)
+    assert first.startswith(f"resuming from {out / 'checkpoint.json'}: generation ")
+    assert resumed.returncode == 143
+
+
 def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatch):
     """The Ctrl-C line names the checkpoint the folder keeps: a worker thread finishing a
     write after the interrupt (as a GA generation may) leaves the file as it was, its

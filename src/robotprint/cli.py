@@ -3,7 +3,8 @@
 Bad input ends with one line ``robotprint: error: <field>: <what is wrong>`` on stderr
 and exit status 2, before anything is written (not even the output folder). A command
 interrupted with Ctrl-C ends at once with exit status 130 and one line saying so (for
-``optimize``: where the checkpoint is and the command that continues the run).
+``optimize``: where the checkpoint is and the command that continues the run); ended by
+SIGTERM (``kill``, a batch system's limit), the same, with exit status 143.
 
 Output folders hold one run each (see :mod:`robotprint.outdir`): ``manifest.json``
 lists the run's files, a second run into the same folder needs ``--force`` (which
@@ -21,6 +22,7 @@ import logging
 import multiprocessing
 import os
 import re
+import signal
 import sys
 import threading
 from collections.abc import Callable
@@ -148,7 +150,7 @@ def _work(task: Callable[[], Any], folder: Any = None,
         _silence()  # the one line above is the last: the worker may still print
         _stop_children()
         atomic.freeze()  # again: remove what a writer under way has made meanwhile
-        os._exit(130)
+        os._exit(_STOP[0])
     error = box.get("error")
     if error is not None:
         if folder is not None:
@@ -698,6 +700,17 @@ def _click_exceptions() -> tuple[type, type]:
     return exceptions.ClickException, no_args or type("Never", (Exception,), {})
 
 
+#: The exit status of a run that was stopped: 130 for Ctrl-C, 143 for SIGTERM.
+_STOP = [130]
+
+
+def _terminated(signum: int, frame: Any) -> None:
+    """SIGTERM ends a command as Ctrl-C does (the manifest marked, the checkpoint named,
+    no file half-written, the lock released), with exit status 128 + 15."""
+    _STOP[0] = 128 + signum
+    raise KeyboardInterrupt
+
+
 def main() -> None:
     """Entry point of the console script."""
     import warnings
@@ -709,6 +722,7 @@ def main() -> None:
     # options) reports the semaphores of workers ended by Ctrl-C as it cleans them up
     sys.warnoptions.append("ignore:resource_tracker:UserWarning")
     click_exception, no_args_is_help = _click_exceptions()
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         code = app(standalone_mode=False)
     except no_args_is_help as exc:
@@ -719,10 +733,11 @@ def main() -> None:
         sys.exit(2)
     except typer.Abort:
         typer.echo("robotprint: interrupted", err=True)
-        sys.exit(130)
+        sys.exit(_STOP[0])
     except InputError as exc:  # raised deeper than a command's own checks
         typer.echo(f"robotprint: error: {exc}", err=True)
         sys.exit(2)
     if code == 130:  # Ctrl-C before the work began: nothing was written
         typer.echo("robotprint: interrupted (nothing was written)", err=True)
+        code = _STOP[0]
     sys.exit(code if isinstance(code, int) else 0)
