@@ -243,6 +243,29 @@ def test_a_second_run_into_a_folder_is_refused_or_clearly_replaced(tmp_path, cou
     assert json.loads((out / "best.json").read_text())["optimizer"] == "cma"
 
 
+def test_a_run_killed_outright_leaves_temporary_files_the_next_run_removes(tmp_path):
+    """SIGKILL stops a write between its temporary file and the rename: the file stayed,
+    hidden and unlisted, through any later run (the review found one after --force). A
+    run holding the folder's lock removes such files, and only those."""
+    out = tmp_path / "o"
+    first = run("simulate", "assignment", *SMALL, "--no-figures", "--no-compare", "--out",
+                str(out))
+    assert first.returncode == 0, first.stderr
+    (out / "sub").mkdir()
+    left = [out / ".print.gif.67a9a2cc.gif", out / ".result.npz.0a1b2c3d.npz",
+            out / "sub" / ".frame_0001.vtk.deadbeef.vtk"]
+    for path in left:
+        path.write_bytes(b"")
+    kept = [out / ".notes", out / ".print.gif.not-hex!.gif", out / ".robotprint-mine"]
+    for path in kept:
+        path.write_text("mine\n")
+    again = run("simulate", "assignment", *SMALL, "--no-figures", "--no-compare", "--out",
+                str(out), "--force")
+    assert again.returncode == 0, again.stderr
+    assert not any(path.exists() for path in left)
+    assert all(path.read_text() == "mine\n" for path in kept)
+
+
 def test_a_folder_that_is_not_empty_and_has_no_manifest_is_refused(tmp_path):
     out = tmp_path / "o"
     out.mkdir()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import secrets
 import threading
 from collections.abc import Callable, Iterator
@@ -53,6 +54,18 @@ def _refuse_if_frozen(final: Path) -> None:
     """Raise FrozenError in a thread other than the freezing one (``_LOCK`` held)."""
     if _frozen_by is not None and _frozen_by != threading.get_ident():
         raise FrozenError(f"'{final}' is not written: the process is stopping")
+
+
+#: The name :func:`_new_file` gives a temporary file: ``.<final name>.<8 hex digits><suffix>``.
+TEMPORARY_NAME = re.compile(r"^\..+\.[0-9a-f]{8}(\..*)?$")
+
+
+def left_behind(path: Path) -> bool:
+    """Whether ``path`` is named as a temporary file of an atomic write and is not one
+    of this process's writes under way: a write that ended without landing or removing
+    it (its process was killed)."""
+    with _LOCK:
+        return bool(TEMPORARY_NAME.match(path.name)) and path not in _in_flight
 
 
 def _new_file(final: Path, suffix: str) -> Path:

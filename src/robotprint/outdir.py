@@ -287,6 +287,7 @@ class OutputFolder:
             self.foreign, self.remove = [], []
             self._plan()  # again, under the lock: another run may have ended meanwhile
             self._remove_replaced()
+            self._remove_left_temporaries()
             self._write("running", [])
         except BaseException:
             self.release()
@@ -339,6 +340,16 @@ class OutputFolder:
         for folder in sorted(folders, key=lambda p: len(p.parts), reverse=True):
             with contextlib.suppress(OSError):
                 folder.rmdir()  # only if empty
+
+    def _remove_left_temporaries(self) -> None:
+        """Remove the temporary files of atomic writes that an earlier run, killed
+        (SIGKILL, a power cut), left in the folder: under the lock no other run writes
+        there, and this process's writes under way are kept."""
+        for root, _, files in os.walk(self.path):
+            for name in files:
+                if atomic.left_behind(Path(root) / name):
+                    with contextlib.suppress(OSError):
+                        (Path(root) / name).unlink()
 
     def _write(self, status: str, files: list[str]) -> None:
         from robotprint import __version__
