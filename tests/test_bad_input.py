@@ -615,3 +615,18 @@ def test_python_arguments_are_refused_by_name_before_a_folder_is_made(tmp_path):
     for threads in (0, -1, True):
         with pytest.raises(rp.InputError, match="threads: must be a whole number >= 1"):
             rp.simulate("assignment", threads=threads)
+    with pytest.raises(rp.InputError, match=r"^target: give an \(N, 3\) array of points \(m\) "
+                       "or a target file, got NoneType$"):
+        rp.optimize("part2", None, out=out)
+    assert not out.exists()
+    for call in (lambda: rp.load_scenario(None), lambda: rp.simulate(None)):
+        with pytest.raises(rp.InputError, match="^scenario: give a preset name or a TOML path, "
+                           "got None$"):
+            call()
+    # overrides as one string (it was read a character at a time) or (key, value) pairs
+    sc = rp.load_scenario("assignment", "arm.rates[0]=1")
+    assert sc.arm.rates[0] == 1.0
+    assert sc.with_overrides([("numerics.dt", 2e-3)]).numerics.dt == 2e-3
+    with pytest.raises(rp.InputError, match="^overrides: 3 is neither 'section.key=value' nor "
+                       r"a \(key, value\) pair$"):
+        sc.with_overrides([3])

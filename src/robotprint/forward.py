@@ -134,7 +134,7 @@ def simulate(
     Result
     """
     check_whole_number("threads", threads, 1, optional=True)
-    if isinstance(scenario, str | Path):
+    if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     if scheme is not None:
         scenario = scenario.with_overrides({"numerics.scheme": scheme})

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_origin
@@ -514,14 +514,16 @@ class Scenario(_Section):
 
         return tomli_w.dumps(self.to_dict())
 
-    def with_overrides(self, overrides: list[str] | Mapping[str, Any]) -> Scenario:
+    def with_overrides(self, overrides: str | Sequence[str | tuple[str, Any]]
+                       | Mapping[str, Any]) -> Scenario:
         """A new scenario with overrides applied and validated.
 
         Parameters
         ----------
-        overrides : list of str, or mapping of str to value
+        overrides : str, list of str or of (key, value) pairs, or mapping of str to value
             ``["arm.rates[0]=15.5", "numerics.scheme=seed"]`` (values in TOML syntax, as
-            ``--set`` takes them) or ``{"arm.rates[0]": 15.5, "bed.pattern": "ring"}``.
+            ``--set`` takes them), ``[("numerics.dt", 1e-3)]`` or ``{"arm.rates[0]": 15.5,
+            "bed.pattern": "ring"}``.
             A key must name a field (``arm.rates``) or an element (``arm.rates[0]``), not
             a whole section. Setting ``bed.pattern`` replaces ``bed.pixel_mask`` and the
             other way round.
@@ -531,9 +533,11 @@ class Scenario(_Section):
         InputError
             An unknown key, an override of a whole section, or an invalid result.
         """
+        if isinstance(overrides, str):  # one string would be read a character at a time
+            overrides = [overrides]
         data = self.to_dict()
         items = (overrides.items() if isinstance(overrides, Mapping)
-                 else map(parse_override, overrides))
+                 else map(_override, overrides))
         for key, value in items:
             set_path(data, key, _lists(value))
             _one_bed_layout(data, key.split("[")[0])
@@ -879,7 +883,8 @@ def _is_name(part: Any) -> bool:
     return text.isidentifier() and text not in ("float", "int", "bool", "str")
 
 
-def load_scenario(name_or_path: str | Path, overrides: list[str] | None = None) -> Scenario:
+def load_scenario(name_or_path: str | Path,
+                  overrides: str | Sequence[str] | Mapping[str, Any] | None = None) -> Scenario:
     """Load a preset by name (``"assignment"``, ``"example"``) or a TOML file.
 
     Parameters
@@ -888,7 +893,7 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | None = None) 
         A preset name or the path of a TOML file.
     overrides : list of str, optional
         ``"section.key=value"`` or ``"section.key[i]=value"`` strings (values in TOML
-        syntax), applied in order.
+        syntax), applied in order; anything :meth:`Scenario.with_overrides` takes.
 
     Returns
     -------
@@ -900,9 +905,21 @@ def load_scenario(name_or_path: str | Path, overrides: list[str] | None = None) 
     InputError
         A missing or broken file, or an invalid field (one line naming it).
     """
+    if not isinstance(name_or_path, str | Path):
+        raise InputError(f"scenario: give a preset name or a TOML path, got {name_or_path!r}")
     data, _ = read_toml(name_or_path)
     scenario = scenario_from_dict(data)
     return scenario.with_overrides(overrides) if overrides else scenario
+
+
+def _override(item: Any) -> tuple[str, Any]:
+    """One item of a list of overrides: a ``"key=value"`` string, or a (key, value) pair."""
+    if isinstance(item, str):
+        return parse_override(item)
+    if isinstance(item, tuple | list) and len(item) == 2 and isinstance(item[0], str):
+        return item[0], item[1]
+    raise InputError(f"overrides: {item!r} is neither 'section.key=value' nor a (key, value) "
+                     "pair")
 
 
 def parse_override(text: str) -> tuple[str, Any]:

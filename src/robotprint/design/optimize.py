@@ -204,11 +204,14 @@ def optimize(
     if refine_best is not None:
         design = design.with_settings(refine={"enabled": refine_best})
     count = design.scenario.release_times().size
-    if not isinstance(target, np.ndarray):
+    if isinstance(target, str | Path):
         target_meta = read_target_meta(target) if target_meta is None else target_meta
         points = load_target(target, count)
-    else:
+    elif isinstance(target, np.ndarray):
         points = target
+    else:
+        raise InputError(f"target: give an (N, 3) array of points (m) or a target file, got "
+                         f"{type(target).__name__}")
     if points.shape != (count, 3):
         raise InputError(f"target: has {points.shape[0]} droplets, the design releases {count}")
     check_target_points(points)
