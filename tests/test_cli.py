@@ -7,6 +7,7 @@ import math
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -424,9 +425,9 @@ def _interruptible() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path):
-    import shlex
-    import signal
+def _slow_run_past_its_first_checkpoint(tmp_path) -> tuple[subprocess.Popen, Path]:
+    """A 200-generation GA started in a child, once its first checkpoint is written:
+    the process and its output folder."""
     import time
 
     design = tmp_path / "slow.toml"
@@ -444,6 +445,15 @@ def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path
     while time.time() < deadline and not (out / "checkpoint.json").exists():
         time.sleep(0.05)
     time.sleep(0.3)
+    return proc, out
+
+
+def test_ctrl_c_exits_130_with_the_resume_command_and_resume_says_where(tmp_path):
+    import shlex
+    import signal
+    import time
+
+    proc, out = _slow_run_past_its_first_checkpoint(tmp_path)
     sent = time.time()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
@@ -475,23 +485,10 @@ def test_sigterm_ends_a_run_as_ctrl_c_does_with_status_143(tmp_path):
     """kill (a batch system's time limit) sent SIGTERM's default: the process died with
     the folder locked, its manifest "running" and a temporary file of a write under way
     left behind. It now stops as Ctrl-C stops it, and the run resumes."""
+    import shlex
     import signal
-    import time
 
-    design = tmp_path / "slow.toml"
-    design.write_text(SLOW_DESIGN)
-    target = tmp_path / "t.npz"
-    made = run("target", "assignment", "--set", "numerics.duration=0.4", "--set",
-               "numerics.settling_time=0.5", "--out", str(target))
-    assert made.returncode == 0, made.stderr
-    out = tmp_path / "o"
-    proc = subprocess.Popen([sys.executable, "-m", "robotprint", "optimize", str(design),
-                             "--target", str(target), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 300
-    while time.time() < deadline and not (out / "checkpoint.json").exists():
-        time.sleep(0.05)
-    time.sleep(0.3)
+    proc, out = _slow_run_past_its_first_checkpoint(tmp_path)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 143, err
@@ -500,8 +497,8 @@ def test_sigterm_ends_a_run_as_ctrl_c_does_with_status_143(tmp_path):
     assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
     assert not (out / ".robotprint.lock").exists() and not (out / "best.json").exists()
     assert not list(out.glob(".*"))  # no temporary file of a write under way
-    resumed = subprocess.Popen([sys.executable, "-m", "robotprint", "optimize", str(design),
-                                "--target", str(target), "--out", str(out), "--resume"],
+    command = shlex.split(lines[-1].split("continue with: ")[1])
+    resumed = subprocess.Popen([sys.executable, "-m", "robotprint", *command[1:]],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     first = resumed.stdout.readline()
     resumed.send_signal(signal.SIGTERM)
