@@ -134,6 +134,17 @@ def test_a_droplet_resting_on_another_has_the_closed_form_overlaps(law):
     pair = 2 * radius - (y[1] - y[0])
     assert bed == pytest.approx(equilibrium_overlap(sc, 2 * weight, on_bed=True), rel=1e-2)
     assert pair == pytest.approx(equilibrium_overlap(sc, weight), rel=1e-2)
+    # the same from docs/physics.md's laws written here: (W + F_a)/k, or Hertz's
+    # ((W + F_a) / (4/3 E sqrt(R_eff)))^(2/3) with R_eff = R/2 between droplets, R on the bed
+    adhesion = sc.contact.adhesion
+    if law == "linear":
+        expected = ((2 * weight + adhesion) / sc.contact.stiffness,
+                    (weight + adhesion) / sc.contact.stiffness)
+    else:
+        modulus = sc.contact.youngs_modulus
+        expected = tuple((load / (4 / 3 * modulus * math.sqrt(r_eff))) ** (2 / 3) for load, r_eff
+                         in ((2 * weight + adhesion, radius), (weight + adhesion, radius / 2)))
+    assert (bed, pair) == pytest.approx(expected, rel=1e-2)
     assert global_step(sc) <= 0.1 * math.sqrt(props.mass / 2 / 100.0) or law == "hertz"
 
 

@@ -17,7 +17,7 @@ from scipy.optimize import brentq
 import robotprint as rp
 from robotprint.integrate import bed_temperatures, derivatives
 from robotprint.physics import drag, lorentz, magnetic, thermal
-from robotprint.physics.kinematics import arm_joints, dispenser_state
+from robotprint.physics.kinematics import arm_joints, dispenser_state, release_states
 from robotprint.physics.materials import droplet_properties, hashin_shtrikman, mixture
 from robotprint.physics.model import pack
 
@@ -41,8 +41,10 @@ def only(scenario, **physics):
 # and on both sides of every band edge; e.g. 24 / 100 ** 0.646 = 1.225211999940975.
 CHOW = [(0.5, 48.0), (0.999, 24.024024024024023), (1.001, 23.984508748548116),
         (10.0, 5.422645848530347), (100.0, 1.225211999940975), (399.0, 0.5011673283367837),
-        (401.0, 0.5), (1e4, 0.5), (2.9e5, 0.5), (3.1e5, 0.08147759653823301),
-        (1e6, 0.13442532198229898), (1.9e6, 0.176867586597185), (2.1e6, 0.18), (5e6, 0.18)]
+        (400.0, 0.5003575845438416), (401.0, 0.5), (1e4, 0.5), (2.9e5, 0.5), (2.99e5, 0.5),
+        (3.01e5, 0.08045782019454313), (3.1e5, 0.08147759653823301),
+        (1e6, 0.13442532198229898), (1.9e6, 0.176867586597185), (1.99e6, 0.18040176222440313),
+        (2.01e6, 0.18), (2.1e6, 0.18), (5e6, 0.18)]
 
 
 def drag_coefficient_of(law, reynolds, misprint=0.0):
@@ -299,6 +301,37 @@ def test_droplet_mass_charge_and_thermal_mass(assignment):
     assert mixture(2000, 7000, 0.25) == 3250
 
 
+def test_both_phases_carry_charge_by_volume(assignment):
+    """q = ((1 - nu_2) q_1 + nu_2 q_2) V: the presets' binder carries none, so give it
+    some (q_1 = 2e-3, q_2 = 1e-3 C/m^3, nu_2 = 0.25: 1.75e-3 C/m^3)."""
+    material = assignment.material.model_copy(update={"charge_density": (2e-3, 1e-3)})
+    props = droplet_properties(assignment.droplet, material)
+    assert props.charge == pytest.approx(1.75e-3 * VOLUME, rel=1e-14)
+
+
+def test_gravity_acts_along_each_of_its_components(assignment):
+    """A tilted gravity (the presets' has no horizontal part) is the acceleration itself."""
+    g = [1.5, -9.81, -0.7]
+    sc = only(assignment, gravity="uniform").with_overrides({"fields.gravity": g})
+    state = np.array([[0.1, 0.3, -0.2, 0.5, -1.0, 0.25, 400.0]])
+    np.testing.assert_array_equal(derivatives(pack(sc), state)[0, 3:6], g)
+
+
+def test_a_masked_pixel_charges_the_place_its_row_and_column_name(assignment):
+    """bed.pixel_mask is table[z][x]: on a 10 x 10 bed of side s, mask[9][0] alone is the
+    pixel at x = -s/2, z = +s/2. Above it its field points straight up, kq/h^2 (every
+    preset pattern is symmetric about x = z, so a transposed mask would pass them)."""
+    mask = [[False] * 10 for _ in range(10)]
+    mask[9][0] = True
+    sc = assignment.with_overrides({"bed.pixels": 10, "bed.pixel_mask": mask,
+                                    "bed.pixel_charge": -8e-5})
+    half, h = sc.bed.size / 2, 0.1
+    field = rp.electric_field(sc, np.array([[-half, h, half], [half, h, -half]]))
+    k = 1 / (4 * math.pi * 8.854e-12)
+    np.testing.assert_allclose(field[0], [0.0, k * -8e-5 / h**2, 0.0], rtol=1e-9, atol=1e-6)
+    assert abs(field[1, 0]) > 0.1 * abs(field[1, 1])  # the other corner: far, and slanted
+
+
 def test_thermal_mass_rules_differ_when_the_heat_capacities_do(assignment):
     """C = (1000, 3000) J/(kg K): the module's rule (mixed rho)(mixed C) V = 3250 * 1500 V,
     the exact sum (0.75 * 2000 * 1000 + 0.25 * 7000 * 3000) V = 6.75e6 V: 27.8 % lower."""
@@ -321,6 +354,16 @@ def test_dispenser_velocity_is_the_derivative_of_its_position(assignment):
     ahead, _ = dispenser_state(arm, t + h)
     behind, _ = dispenser_state(arm, t - h)
     np.testing.assert_allclose(velocity, (ahead - behind) / (2 * h), atol=1e-7)
+
+
+def test_the_release_velocity_is_the_dispensers_plus_the_extrusion(assignment):
+    """At t = 0 the dispenser moves at (0.74, -0.04, 0) m/s (the hand value below); the
+    droplet leaves it with the extrusion velocity added, at the initial temperature."""
+    extrusion = np.array([0.3, -1.7, 0.25])
+    state = release_states(assignment.arm, np.zeros(1), extrusion, 412.5)[0]
+    np.testing.assert_allclose(state[:3], [0.2, 0.8, 0.08], atol=1e-15)
+    np.testing.assert_allclose(state[3:6], [0.74 + 0.3, -0.04 - 1.7, 0.25], atol=1e-15)
+    assert state[6] == 412.5
 
 
 def test_dispenser_position_hand_value(assignment):
