@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import sys
 from pathlib import Path
@@ -257,8 +258,8 @@ CASES = [
     (["reproduce", "--out", "a-file"], "--out"),
     (SIM + ["--frames", "50"], "--frames: sets the frames of --animate and of --export vtk"),
     (["optimize", "part2", "--target", "far.npz", "--out", "o"],
-     "target: the points lie too far out (up to 1.97e+300 m): the sum of their distances "
-     "from the origin, Pi's denominator, overflows"),
+     "target: the points lie too far out (up to 1.97e+300 m): their distances from the "
+     "origin, Pi's denominator, overflow"),
     (["reproduce", "--out", "o", "--target", "far.npz", "--quick"], "too far out"),
 ]
 
@@ -627,6 +628,24 @@ def test_python_arguments_are_refused_by_name_before_a_folder_is_made(tmp_path):
     sc = rp.load_scenario("assignment", "arm.rates[0]=1")
     assert sc.arm.rates[0] == 1.0
     assert sc.with_overrides([("numerics.dt", 2e-3)]).numerics.dt == 2e-3
+    assert sc.with_overrides(("numerics.dt", 2e-3)).numerics.dt == 2e-3  # one pair
+    assert sc.with_overrides(("numerics.dt=2e-3", "arm.rates[0]=2")).arm.rates[0] == 2.0
+
+    class Where(os.PathLike):  # a path of the user's own kind (os.PathLike)
+        def __init__(self, path: Path) -> None:
+            self.path = path
+
+        def __fspath__(self) -> str:
+            return str(self.path)
+
+    written = tmp_path / "mine.toml"
+    written.write_text(sc.to_toml())
+    assert rp.load_scenario(Where(written)).arm.rates[0] == 1.0
+    np.savez(tmp_path / "t.npz", landing_position=target)
+    with pytest.raises(rp.InputError, match="^optimizer: 'bogus' is not"):  # read, then
+        rp.optimize("part2", Where(tmp_path / "t.npz"), optimizer="bogus")  # the optimizer
+    with pytest.raises(rp.InputError, match="^target: no such file"):
+        rp.optimize("part2", Where(tmp_path / "missing.npz"))
     with pytest.raises(rp.InputError, match="^overrides: 3 is neither 'section.key=value' nor "
                        r"a \(key, value\) pair$"):
         sc.with_overrides([3])

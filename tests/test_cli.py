@@ -257,7 +257,8 @@ def test_a_run_killed_outright_leaves_temporary_files_the_next_run_removes(tmp_p
             out / "sub" / ".frame_0001.vtk.deadbeef.vtk"]
     for path in left:
         path.write_bytes(b"")
-    kept = [out / ".notes", out / ".print.gif.not-hex!.gif", out / ".robotprint-mine"]
+    kept = [out / ".notes", out / ".print.gif.not-hex!.gif", out / ".robotprint-mine",
+            out / ".notes.20240101", out / "sub" / ".old.cafebabe.csv"]
     for path in kept:
         path.write_text("mine\n")
     again = run("simulate", "assignment", *SMALL, "--no-figures", "--no-compare", "--out",
@@ -265,6 +266,14 @@ def test_a_run_killed_outright_leaves_temporary_files_the_next_run_removes(tmp_p
     assert again.returncode == 0, again.stderr
     assert not any(path.exists() for path in left)
     assert all(path.read_text() == "mine\n" for path in kept)
+    # a folder no run wrote into keeps even such names (its hidden files are the user's)
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    (fresh / ".print.gif.67a9a2cc.gif").write_text("mine\n")
+    first = run("simulate", "assignment", *SMALL, "--no-figures", "--no-compare", "--out",
+                str(fresh))
+    assert first.returncode == 0, first.stderr
+    assert (fresh / ".print.gif.67a9a2cc.gif").read_text() == "mine\n"
 
 
 def test_a_folder_that_is_not_empty_and_has_no_manifest_is_refused(tmp_path):
@@ -504,7 +513,41 @@ def test_sigterm_ends_a_run_as_ctrl_c_does_with_status_143(tmp_path):
     resumed.send_signal(signal.SIGTERM)
     resumed.communicate(timeout=300)
     assert first.startswith(f"resuming from {out / 'checkpoint.json'}: generation ")
-    assert resumed.returncode == 143
+    assert resumed.returncode in (-signal.SIGTERM, 143)  # (the line comes before the work)
+
+
+def test_sigterm_while_the_command_starts_ends_it(tmp_path):
+    """Before its work starts a command holds nothing, and SIGTERM's default ends it (a
+    handler raising KeyboardInterrupt there was swallowed in an import: the run went on
+    and ended with status 0)."""
+    import signal
+    import time
+
+    for delay in (0.3, 0.8, 1.3):
+        out = tmp_path / f"o{delay}"
+        proc = subprocess.Popen([sys.executable, "-m", "robotprint", "simulate", "example",
+                                 "--out", str(out)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode in (-signal.SIGTERM, 143), (delay, proc.returncode, err)
+        assert "Traceback" not in err
+        if (out / "manifest.json").exists():
+            assert json.loads((out / "manifest.json").read_text())["status"] == "interrupted"
+
+
+def test_sigterm_is_handled_only_while_a_commands_work_runs():
+    """The handler is installed around the work (:func:`cli._work`) and the default put
+    back after it: installed for the whole process, it raised KeyboardInterrupt inside
+    start-up imports, which swallowed it."""
+    import signal
+
+    from robotprint import cli
+
+    before = signal.getsignal(signal.SIGTERM)
+    assert cli._work(lambda: signal.getsignal(signal.SIGTERM)) is cli._terminated
+    assert signal.getsignal(signal.SIGTERM) is before
 
 
 def test_after_freeze_only_the_freezing_threads_writes_land(tmp_path, monkeypatch):

@@ -218,6 +218,17 @@ def _misspelt(x, y, z, vx, vy, vz, p):
     return x.imag_part, 0.0, 0.0
 
 
+@njit
+def _yields(x, y, z, vx, vy, vz, p):
+    def pushes():  # a generator in a closure: Numba's UnsupportedError, not a typing one
+        yield 1.0
+
+    total = 0.0
+    for push in pushes():
+        total += push
+    return total, 0.0, 0.0
+
+
 def test_a_law_that_does_not_compile_is_refused_by_name_before_the_kernels(assignment):
     """Numba's typing error would surface as a traceback through the composed kernel's
     generated source; the law is compiled alone first and refused in one line. The
@@ -255,3 +266,14 @@ def test_a_law_that_does_not_compile_is_refused_by_name_before_the_kernels(assig
         assert "imag_part" in message and "\n" not in message
     finally:
         unregister("typo", "attribute")
+    rp.register_force("gen", "closure", _yields, lambda scenario, droplet: [], 0)
+    try:
+        sc = assignment.with_overrides({"numerics.duration": 0.01, "physics.gen": "closure"})
+        with pytest.raises(rp.InputError) as refused:
+            refuse_laws_that_do_not_compile(composition([sc.physics.model_dump()]))
+        message = str(refused.value)
+        assert message.startswith("physics.gen = 'closure': the law does not compile for "
+                                  "float64 arguments; Numba: ")
+        assert "yield" in message and "\n" not in message and "\x1b" not in message
+    finally:
+        unregister("gen", "closure")

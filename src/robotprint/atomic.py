@@ -56,8 +56,9 @@ def _refuse_if_frozen(final: Path) -> None:
         raise FrozenError(f"'{final}' is not written: the process is stopping")
 
 
-#: The name :func:`_new_file` gives a temporary file: ``.<final name>.<8 hex digits><suffix>``.
-TEMPORARY_NAME = re.compile(r"^\..+\.[0-9a-f]{8}(\..*)?$")
+#: The name :func:`_new_file` gives a temporary file, ``.<final name>.<8 hex digits><suffix>``,
+#: where every file robotprint writes has a suffix, its own (``.print.gif.67a9a2cc.gif``).
+TEMPORARY_NAME = re.compile(r"^\.(?P<final>.+(?P<suffix>\.[^.]+))\.[0-9a-f]{8}(?P=suffix)$")
 
 
 def left_behind(path: Path) -> bool:

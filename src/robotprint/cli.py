@@ -128,7 +128,11 @@ def _work(task: Callable[[], Any], folder: Any = None,
         except OSError as exc:
             _fail(f"--out: cannot write into '{folder.path}': {exc.strerror or exc}")
     worker = threading.Thread(target=target, name="robotprint-work", daemon=True)
+    default = signal.getsignal(signal.SIGTERM)
     try:
+        # only while the work runs: before, nothing is held and SIGTERM's default (143)
+        # is right; a KeyboardInterrupt raised in an import could be swallowed there
+        signal.signal(signal.SIGTERM, _terminated)
         worker.start()
         while worker.is_alive():
             worker.join(0.1)
@@ -151,6 +155,7 @@ def _work(task: Callable[[], Any], folder: Any = None,
         _stop_children()
         atomic.freeze()  # again: remove what a writer under way has made meanwhile
         os._exit(_STOP[0])
+    signal.signal(signal.SIGTERM, default)
     error = box.get("error")
     if error is not None:
         if folder is not None:
@@ -705,8 +710,9 @@ _STOP = [130]
 
 
 def _terminated(signum: int, frame: Any) -> None:
-    """SIGTERM ends a command as Ctrl-C does (the manifest marked, the checkpoint named,
-    no file half-written, the lock released), with exit status 128 + 15."""
+    """SIGTERM while a command's work runs (:func:`_work`) ends it as Ctrl-C does (the
+    manifest marked, the checkpoint named, no file half-written, the lock released), with
+    exit status 128 + 15."""
     _STOP[0] = 128 + signum
     raise KeyboardInterrupt
 
@@ -722,7 +728,6 @@ def main() -> None:
     # options) reports the semaphores of workers ended by Ctrl-C as it cleans them up
     sys.warnoptions.append("ignore:resource_tracker:UserWarning")
     click_exception, no_args_is_help = _click_exceptions()
-    signal.signal(signal.SIGTERM, _terminated)
     try:
         code = app(standalone_mode=False)
     except no_args_is_help as exc:

@@ -198,8 +198,8 @@ def check_target_points(points: np.ndarray) -> None:
         total = float(np.linalg.norm(points, axis=-1).sum())
     if not math.isfinite(total):
         raise InputError(f"target: the points lie too far out (up to "
-                         f"{np.abs(points).max():.3g} m): the sum of their distances from the "
-                         "origin, Pi's denominator, overflows")
+                         f"{np.abs(points).max():.3g} m): their distances from the origin, "
+                         "Pi's denominator, overflow")
     if not total > 0:
         raise InputError("target: every point is at the origin, so Pi is undefined")
 

@@ -286,8 +286,10 @@ class OutputFolder:
         try:
             self.foreign, self.remove = [], []
             self._plan()  # again, under the lock: another run may have ended meanwhile
+            earlier = (self.path / MANIFEST).is_file()  # a folder an earlier run wrote into
             self._remove_replaced()
-            self._remove_left_temporaries()
+            if earlier:
+                self._remove_left_temporaries()
             self._write("running", [])
         except BaseException:
             self.release()
@@ -343,8 +345,9 @@ class OutputFolder:
 
     def _remove_left_temporaries(self) -> None:
         """Remove the temporary files of atomic writes that an earlier run, killed
-        (SIGKILL, a power cut), left in the folder: under the lock no other run writes
-        there, and this process's writes under way are kept."""
+        (SIGKILL, a power cut), left in its folder: under the lock no other run writes
+        there, and this process's writes under way are kept. Only names of the form
+        :data:`robotprint.atomic.TEMPORARY_NAME` go, never another hidden file."""
         for root, _, files in os.walk(self.path):
             for name in files:
                 if atomic.left_behind(Path(root) / name):

@@ -13,6 +13,7 @@ produce a scenario that a file could not.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from collections.abc import Mapping, Sequence
 from importlib import resources
@@ -533,8 +534,10 @@ class Scenario(_Section):
         InputError
             An unknown key, an override of a whole section, or an invalid result.
         """
-        if isinstance(overrides, str):  # one string would be read a character at a time
-            overrides = [overrides]
+        if isinstance(overrides, str) or (  # one string would be read a character at a time
+                isinstance(overrides, tuple) and len(overrides) == 2
+                and isinstance(overrides[0], str) and not isinstance(overrides[1], str)):
+            overrides = [overrides]  # one override, or one (key, value) pair
         data = self.to_dict()
         items = (overrides.items() if isinstance(overrides, Mapping)
                  else map(_override, overrides))
@@ -905,7 +908,7 @@ def load_scenario(name_or_path: str | Path,
     InputError
         A missing or broken file, or an invalid field (one line naming it).
     """
-    if not isinstance(name_or_path, str | Path):
+    if not isinstance(name_or_path, str | os.PathLike):
         raise InputError(f"scenario: give a preset name or a TOML path, got {name_or_path!r}")
     data, _ = read_toml(name_or_path)
     scenario = scenario_from_dict(data)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -204,7 +205,7 @@ def optimize(
     if refine_best is not None:
         design = design.with_settings(refine={"enabled": refine_best})
     count = design.scenario.release_times().size
-    if isinstance(target, str | Path):
+    if isinstance(target, str | os.PathLike):
         target_meta = read_target_meta(target) if target_meta is None else target_meta
         points = load_target(target, count)
     elif isinstance(target, np.ndarray):

@@ -125,14 +125,14 @@ def _compile_alone(sub: Submodel, number: str) -> str:
         try:
             numba.njit(**options)(sub.law.py_func).compile((kind,) * (count - 1) + (p,))
             known = (sub.law, "")
-        except numba.core.errors.TypingError as error:
+        except numba.core.errors.NumbaError as error:  # typing, an unsupported construct
             known = (sub.law, _first_reason(str(error)))
         _COMPILES[key] = known
     return known[1]
 
 
 def _first_reason(message: str) -> str:
-    """The first line of a Numba typing error that says what failed."""
+    """The first line of a Numba error that says what failed."""
     lines = [line.strip() for line in re.sub(r"\x1b\[[0-9;]*m", "", message).splitlines()]
     lines = [line for line in lines if line and not line.startswith("Failed in ")]
     if not lines:
