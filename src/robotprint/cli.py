@@ -705,7 +705,7 @@ def _click_exceptions() -> tuple[type, type]:
     return exceptions.ClickException, no_args or type("Never", (Exception,), {})
 
 
-#: The exit status of a run that was stopped: 130 for Ctrl-C, 143 for SIGTERM.
+#: The exit status of a command whose work was stopped: 130 for Ctrl-C, 143 for SIGTERM.
 _STOP = [130]
 
 
@@ -738,11 +738,10 @@ def main() -> None:
         sys.exit(2)
     except typer.Abort:
         typer.echo("robotprint: interrupted", err=True)
-        sys.exit(_STOP[0])
+        sys.exit(130)
     except InputError as exc:  # raised deeper than a command's own checks
         typer.echo(f"robotprint: error: {exc}", err=True)
         sys.exit(2)
     if code == 130:  # Ctrl-C before the work began: nothing was written
         typer.echo("robotprint: interrupted (nothing was written)", err=True)
-        code = _STOP[0]
     sys.exit(code if isinstance(code, int) else 0)
