@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 from numba import njit
@@ -229,6 +231,19 @@ def _yields(x, y, z, vx, vy, vz, p):
     return total, 0.0, 0.0
 
 
+@contextlib.contextmanager
+def _chosen(scenario, slot: str, name: str, law, parameters: list[float]):
+    """``scenario`` (0.01 s of extrusion) choosing a force law registered for the block
+    only."""
+    from robotprint.physics.registry import unregister
+
+    rp.register_force(slot, name, law, lambda scenario, droplet: parameters, len(parameters))
+    try:
+        yield scenario.with_overrides({"numerics.duration": 0.01, f"physics.{slot}": name})
+    finally:
+        unregister(slot, name)
+
+
 def test_a_law_that_does_not_compile_is_refused_by_name_before_the_kernels(assignment):
     """Numba's typing error would surface as a traceback through the composed kernel's
     generated source; the law is compiled alone first and refused in one line. The
@@ -237,11 +252,9 @@ def test_a_law_that_does_not_compile_is_refused_by_name_before_the_kernels(assig
     from robotprint.integrate.compose import refuse_laws_that_do_not_compile
     from robotprint.integrate.sensitivities import Tangents, integrate_tangents
     from robotprint.physics.model import pack
-    from robotprint.physics.registry import composition, unregister
+    from robotprint.physics.registry import composition
 
-    rp.register_force("push", "below", _compares_heights, lambda scenario, droplet: [0.1], 1)
-    try:
-        sc = assignment.with_overrides({"numerics.duration": 0.01, "physics.push": "below"})
+    with _chosen(assignment, "push", "below", _compares_heights, [0.1]) as sc:
         laws = composition([sc.physics.model_dump()])
         refuse_laws_that_do_not_compile(laws, "driver")  # floats: compiles
         model = pack(sc)
@@ -253,27 +266,16 @@ def test_a_law_that_does_not_compile_is_refused_by_name_before_the_kernels(assig
                            r"implementation of function .*lt\(complex128, complex128\)$"):
             integrate_tangents(model, SCHEMES["rk4"], droplets, np.zeros((1, 7, 1)),
                                Tangents.none(model, 1), settings_for(sc.numerics))
-    finally:
-        unregister("push", "below")
-    rp.register_force("typo", "attribute", _misspelt, lambda scenario, droplet: [], 0)
-    try:
-        sc = assignment.with_overrides({"numerics.duration": 0.01, "physics.typo": "attribute"})
-        with pytest.raises(rp.InputError) as refused:
-            rp.simulate(sc)
+    # broken for floats: through rp.simulate, and through the check itself (a construct
+    # Numba does not support, not a typing error)
+    for slot, name, law, word, call in (
+            ("typo", "attribute", _misspelt, "imag_part", rp.simulate),
+            ("gen", "closure", _yields, "yield",
+             lambda sc: refuse_laws_that_do_not_compile(composition([sc.physics.model_dump()])))):
+        with _chosen(assignment, slot, name, law, []) as sc, \
+                pytest.raises(rp.InputError) as refused:
+            call(sc)
         message = str(refused.value)
-        assert message.startswith("physics.typo = 'attribute': the law does not compile for "
+        assert message.startswith(f"physics.{slot} = '{name}': the law does not compile for "
                                   "float64 arguments; Numba: ")
-        assert "imag_part" in message and "\n" not in message
-    finally:
-        unregister("typo", "attribute")
-    rp.register_force("gen", "closure", _yields, lambda scenario, droplet: [], 0)
-    try:
-        sc = assignment.with_overrides({"numerics.duration": 0.01, "physics.gen": "closure"})
-        with pytest.raises(rp.InputError) as refused:
-            refuse_laws_that_do_not_compile(composition([sc.physics.model_dump()]))
-        message = str(refused.value)
-        assert message.startswith("physics.gen = 'closure': the law does not compile for "
-                                  "float64 arguments; Numba: ")
-        assert "yield" in message and "\n" not in message and "\x1b" not in message
-    finally:
-        unregister("gen", "closure")
+        assert word in message and "\n" not in message and "\x1b" not in message
