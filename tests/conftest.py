@@ -1,5 +1,8 @@
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -44,3 +47,28 @@ def gravity_only(scenario: rp.Scenario, **extra: object) -> rp.Scenario:
 
 def fit_slope(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.polyfit(np.log(x), np.log(y), 1)[0])
+
+
+def outputs_under_each_blas_kernel(script: str) -> dict[str, str]:
+    """The standard output of ``python -c script`` under each linear-algebra kernel choice
+    this CPU allows: OpenBLAS picks its kernels by the CPU and NumPy its loops, and
+    OPENBLAS_CORETYPE and NPY_DISABLE_CPU_FEATURES force a choice (x86-64 Linux only)."""
+    flags = Path("/proc/cpuinfo").read_text()
+    plain = {k: v for k, v in os.environ.items()
+             if k not in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")}
+    variants: dict[str, dict[str, str]] = {"default": {},
+                                           "Nehalem": {"OPENBLAS_CORETYPE": "Nehalem"}}
+    if " avx2" in flags:
+        variants["Haswell"] = {"OPENBLAS_CORETYPE": "Haswell"}
+    if " avx" in flags:
+        variants["Sandybridge"] = {"OPENBLAS_CORETYPE": "Sandybridge"}
+    if " avx512f" in flags:
+        variants["SkylakeX"] = {"OPENBLAS_CORETYPE": "SkylakeX"}
+        variants["NumPy without AVX-512"] = {"NPY_DISABLE_CPU_FEATURES": "X86_V4"}
+    return {name: subprocess.run([sys.executable, "-c", script], env=plain | extra,
+                                 capture_output=True, text=True, check=True).stdout
+            for name, extra in variants.items()}
+
+
+#: Where :func:`outputs_under_each_blas_kernel` can force OpenBLAS's kernels.
+ON_X86_64_LINUX = sys.platform == "linux" and os.uname().machine == "x86_64"

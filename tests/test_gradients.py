@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import robotprint as rp
+from conftest import ON_X86_64_LINUX, outputs_under_each_blas_kernel
 from robotprint.design import gradient as gradient_module
 from robotprint.design.cost import cost
 from robotprint.design.problem import FullModelProblem
@@ -485,3 +486,36 @@ def test_derivatives_refuse_interacting_droplets_and_a_free_softening(tmp_path):
         "robotprint: error: parameters.bed.softening_length: has no derivative here; fix it, "
         "or use the ga or cma optimizer"]
     assert not (tmp_path / "cli").exists()
+
+
+_GRADIENT_BITS_SCRIPT = '''
+import numpy as np
+import robotprint as rp
+from robotprint.design.problem import FullModelProblem
+from robotprint.design.space import load_design
+design = load_design(__DESIGN__)
+count = design.scenario.droplet_count()
+truth = -1.6e-4 * (0.2 + 0.6 * np.random.default_rng(7).random(design.space.size))
+target = FullModelProblem(design, np.ones((count, 3))).landing(truth)
+target[:, [0, 2]] += 1e-3 * np.random.default_rng(0).standard_normal((count, 2))
+result = rp.optimize(design, target, optimizer="gradient", seed=0)
+print([float(v).hex() for v in result.design.values()], float(result.cost).hex(),
+      result.gradient.starts[0].evaluations)
+'''
+
+
+@pytest.mark.skipif(not ON_X86_64_LINUX, reason="OpenBLAS's names of x86-64 kernels")
+def test_gradient_least_squares_is_the_same_bits_whatever_blas_kernels_the_cpu_gets(tmp_path):
+    """The bed's charges by least squares with the exact Jacobian, on a target it cannot
+    reach (so that it takes every step it is given): the same bits under each of
+    OpenBLAS's kernel choices. Through SciPy's least_squares, Nehalem's and Sandy
+    Bridge's kernels each moved the design from the 7th digit on."""
+    design = tmp_path / "small.toml"
+    design.write_text(SMALL_BED.replace("bed.pixels = 3", "bed.pixels = 4").format(
+        parameters='"bed.pixel_charge" = {bounds = [-1.6e-4, 0.0], start = -8e-5}',
+        gradient='starts = 1\nmax_iterations = 30\nmethod = "least_squares"'))
+    outputs = outputs_under_each_blas_kernel(
+        _GRADIENT_BITS_SCRIPT.replace("__DESIGN__", repr(str(design))))
+    assert outputs["default"].count("\n") == 1
+    assert outputs["default"].split()[-1] == "30"  # every evaluation was taken
+    assert len(set(outputs.values())) == 1, outputs

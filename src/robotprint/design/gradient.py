@@ -35,6 +35,7 @@ from scipy.optimize import minimize
 from robotprint import atomic
 from robotprint.design.ga import checkpoint_text, read_checkpoint, run_ga
 from robotprint.design.problem import Problem
+from robotprint.design.refine import bounded_least_squares
 from robotprint.design.sensitivity import Derivatives
 from robotprint.design.space import Design, DesignSpace
 from robotprint.errors import InputError
@@ -273,10 +274,14 @@ def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpac
                    history: dict[str, list[float]], evaluations: int, best: float,
                    begun: float, index: int,
                    on_evaluation: Callable[[int, float], None] | None) -> str:
-    """Bounded trust-region least squares on the residuals with their exact Jacobian; each
-    design's residuals and Jacobian come from one kernel call."""
-    from scipy.optimize import least_squares
+    """Bounded least squares on the residuals with their exact Jacobian; each design's
+    residuals and Jacobian come from one kernel call.
 
+    The solver is the refinement's Levenberg-Marquardt iteration
+    (:func:`robotprint.design.refine.bounded_least_squares`), not SciPy's
+    ``least_squares``: its sums run in a fixed order, so its steps are the same bits on
+    every CPU, where SciPy's went through the BLAS kernels OpenBLAS picks per CPU.
+    """
     lower, width = space.lower, space.width
     target = problem.target
     count = target.shape[0]
@@ -315,14 +320,15 @@ def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpac
         evaluate(u)
         return last["residuals"]
 
-    def jacobian(u: np.ndarray) -> np.ndarray:
+    def jacobian(u: np.ndarray, _: np.ndarray) -> np.ndarray:
         evaluate(u)
         return last["jacobian"]
 
-    found = least_squares(residuals, u0, jac=jacobian, bounds=(0.0, 1.0), method="trf",
-                          xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                          max_nfev=settings.max_iterations)
-    return str(found.message)
+    bounded_least_squares(residuals, jacobian, u0, settings.max_iterations)
+    if seen["count"] >= settings.max_iterations:
+        return f"gradient.max_iterations = {settings.max_iterations} evaluations spent"
+    return ("stopped: the step fell below 1e-12 of the box, no coordinate could move, or the "
+            "residuals or their Jacobian were not finite")
 
 
 def _total_limit(space: DesignSpace, spec: Any) -> dict[str, Any]:

@@ -174,8 +174,8 @@ class GradientSettings(_Table):
                                     description="iterations per start")
     method: Literal["lbfgsb", "least_squares"] = Field(
         "lbfgsb", description="lbfgsb: SciPy's bounded quasi-Newton L-BFGS-B on the "
-        "objective (SLSQP with a total-charge limit); least_squares: SciPy's bounded "
-        "trust-region least squares on the residuals r_gen - r_des with their exact "
+        "objective (SLSQP with a total-charge limit); least_squares: the refinement's "
+        "bounded Levenberg-Marquardt on the residuals r_gen - r_des with their exact "
         "Jacobian (Gauss-Newton: fast where the target can be printed; it minimises "
         "squares whatever objective says)")
     memory: Integer = Field(30, ge=1, le=1000, description="lbfgsb: the number of updates it "
