@@ -63,6 +63,12 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "nan.csv").write_text("x,y,z\n" + "\n".join(["nan,0,1"] * 3000) + "\n")
     (tmp_path / "garbage.csv").write_text("x,y,z\n1,2,3\nfour,five,six\n")
     (tmp_path / "short.csv").write_text("x,y,z\n1,0,2\n")
+    # a first row with numbers in it is a broken row, not a header to skip
+    (tmp_path / "bad-first.csv").write_text(
+        "0.1,0.2,oops\n" + "\n".join(f"{x:.17g},0,{z:.17g}" for x, _, z in points) + "\n")
+    (tmp_path / "not-a-zip.npz").write_bytes(b"\x80\x04 not a zip archive" + bytes(64))
+    np.savez(tmp_path / "objects.npz", ri=np.array([{"x": 1}] * 3, dtype=object))
+    save_target(points * 1e-300, tmp_path / "tiny.npz")
     (tmp_path / "junk.mat").write_bytes(b"MATLAB 5.0 but not really" + bytes(range(256)))
     (tmp_path / "target.txt").write_text("1 2 3\n")
     (tmp_path / "targetdir.mat").mkdir()
@@ -227,8 +233,16 @@ CASES = [
     (["optimize", "part2", "--target", "text.mat", "--out", "o"], "target"),
     (["optimize", "part2", "--target", "nan.csv", "--out", "o"], "non-finite"),
     (["optimize", "part2", "--target", "garbage.csv", "--out", "o"], "line 3"),
-    (["optimize", "part2", "--target", "short.csv", "--out", "o"], "1 droplets"),
+    (["optimize", "part2", "--target", "short.csv", "--out", "o"], "has 1 droplet, the design"),
     (["optimize", "part2", "--target", "target.txt", "--out", "o"], ".mat, .npz or .csv"),
+    (["optimize", "part2", "--target", "bad-first.csv", "--out", "o"],
+     "line 1: expected three numbers x, y, z, got '0.1,0.2,oops'"),
+    (["optimize", "part2", "--target", "not-a-zip.npz", "--out", "o"],
+     "is not an .npz file (not a zip archive of NumPy arrays)"),
+    (["optimize", "part2", "--target", "objects.npz", "--out", "o"],
+     "holds Python objects, not arrays of numbers"),
+    (["optimize", "part2", "--target", "tiny.npz", "--out", "o"],
+     "the points lie too close to the origin"),
     (["optimize", "part2", "--target", "junk.mat", "--out", "o"], "cannot read"),
     (["optimize", "part2", "--target", "target.npz", "--out", "a-file/x"], "--out"),
     (["optimize", "design-latin1.toml", "--target", "target.npz", "--out", "o"], "not UTF-8"),
@@ -620,6 +634,18 @@ def test_python_arguments_are_refused_by_name_before_a_folder_is_made(tmp_path):
                        "or a target file, got NoneType$"):
         rp.optimize("part2", None, out=out)
     assert not out.exists()
+    # arrays are checked as files are: the shape named, complex and text values refused
+    for array, words in ((np.array(1.0), "target: the points must be N x 3 (x, y, z of each "
+                                         "droplet), got shape ()"),
+                         (target[:, 0], "must be N x 3 (x, y, z of each droplet), got shape "
+                                        "(3000,)"),
+                         (target.T, "got shape (3, 3000)"),
+                         (target * (1 + 1j), "target: the points hold complex numbers"),
+                         (target.astype(str), "target: the points hold <U"),
+                         (target[:1], "target: has 1 droplet, the design releases 3000")):
+        with pytest.raises(rp.InputError, match=re.escape(words)):
+            rp.optimize("part2", array, out=out)
+        assert not out.exists()
     for call in (lambda: rp.load_scenario(None), lambda: rp.simulate(None)):
         with pytest.raises(rp.InputError, match="^scenario: give a preset name or a TOML path, "
                            "got None$"):

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import robotprint as rp
-from conftest import gravity_only
+from conftest import ON_X86_64_LINUX, gravity_only, outputs_under_each_blas_kernel
 from robotprint.design.cost import cost
 from robotprint.design.ga import run_ga
 from robotprint.design.problem import FreefallProblem, FullModelProblem
@@ -146,25 +146,12 @@ for record in refine(problem, starts, max_evaluations=30):
 """
 
 
-@pytest.mark.skipif(sys.platform != "linux" or os.uname().machine != "x86_64",
-                    reason="OpenBLAS's names of x86-64 kernels")
+@pytest.mark.skipif(not ON_X86_64_LINUX, reason="OpenBLAS's names of x86-64 kernels")
 def test_the_refinement_is_the_same_bits_whatever_blas_kernels_the_cpu_gets():
-    """OpenBLAS picks its kernels by the CPU, and NumPy its loops; OPENBLAS_CORETYPE and
-    NPY_DISABLE_CPU_FEATURES force a choice. The refinement (a target it cannot reach, so
-    that it takes many steps) must give the same bits with each: with SciPy's
-    least_squares it did not (Nehalem's kernels moved this result in its 13th digit)."""
-    flags = open("/proc/cpuinfo").read()
-    plain = {k: v for k, v in os.environ.items()
-             if k not in ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES")}
-    variants = {"default": {}, "Nehalem": {"OPENBLAS_CORETYPE": "Nehalem"}}
-    if " avx2" in flags:
-        variants["Haswell"] = {"OPENBLAS_CORETYPE": "Haswell"}
-    if " avx512f" in flags:
-        variants["SkylakeX"] = {"OPENBLAS_CORETYPE": "SkylakeX"}
-        variants["NumPy without AVX-512"] = {"NPY_DISABLE_CPU_FEATURES": "X86_V4"}
-    outputs = {name: subprocess.run([sys.executable, "-c", _BLAS_SCRIPT], env=plain | extra,
-                                    capture_output=True, text=True, check=True).stdout
-               for name, extra in variants.items()}
+    """The refinement (a target it cannot reach, so that it takes many steps) must give
+    the same bits with each kernel choice: with SciPy's least_squares it did not
+    (Nehalem's kernels moved this result in its 13th digit)."""
+    outputs = outputs_under_each_blas_kernel(_BLAS_SCRIPT)
     assert outputs["default"].count("\n") == 2
     assert len(set(outputs.values())) == 1, outputs
 
@@ -398,3 +385,17 @@ def test_a_finished_run_resumed_with_more_generations_goes_on_as_one_run(tmp_pat
     assert "continuing with generation 7" in said.splitlines()[0]
     assert json.loads((tmp_path / "parts" / "best.json").read_text()) == json.loads(
         (tmp_path / "whole" / "best.json").read_text())
+
+
+def test_a_design_on_a_bound_that_prints_the_target_exactly_is_not_doubted():
+    """The on-bound warning says the optimum may lie outside the box; at Pi = 0 nothing
+    outside can do better, so it is not given (it is at any Pi above 0)."""
+    from robotprint.design.optimize import design_warnings
+
+    design = load_design("part2")
+    space = design.space
+    best = space.as_dict(space.lower.copy())  # every parameter on its lower bound
+    assert design_warnings(design, best, cost=0.0) == []
+    doubted = design_warnings(design, best, cost=1e-12)
+    assert len(doubted) == 1 and "on its lower bound" in doubted[0]
+    assert design_warnings(design, best) == doubted  # no cost given: as before

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -85,6 +86,9 @@ def load_target(path: str | Path, count: int | None = None) -> np.ndarray:
                 raise InputError(f"target: '{path}' has no variable 'ri' (3 x N landing points)")
             points = _from_3xn(_real(data["ri"], path), path)
         elif suffix == ".npz":
+            if not zipfile.is_zipfile(path):
+                raise InputError(f"target: '{path}' is not an .npz file (not a zip archive "
+                                 "of NumPy arrays)")
             with np.load(path) as data:
                 if "ri" in data:
                     points = _from_3xn(_real(data["ri"], path), path)
@@ -98,28 +102,62 @@ def load_target(path: str | Path, count: int | None = None) -> np.ndarray:
             raise InputError(f"target: '{path}' must be .mat, .npz or .csv")
     except InputError:
         raise
+    except ValueError as exc:
+        if "allow_pickle" not in str(exc):
+            raise InputError(f"target: cannot read '{path}': {exc}") from None
+        raise InputError(f"target: '{path}' holds Python objects, not arrays of numbers "
+                         "(robotprint does not unpickle files)") from None
     except Exception as exc:  # a corrupt file, whatever the reader raises
         raise InputError(f"target: cannot read '{path}': {exc}") from None
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise InputError(f"target: '{path}' must hold N x 3 points, got shape {points.shape}")
-    if points.shape[0] == 0:
-        raise InputError(f"target: '{path}' holds no points")
-    if not np.isfinite(points).all():
-        raise InputError(f"target: '{path}' holds non-finite values (inf or nan)")
-    check_target_points(points)
-    if count is not None and points.shape[0] != count:
-        raise InputError(
-            f"target: '{path}' has {points.shape[0]} droplets, the design releases {count}"
-        )
-    return points
+    return checked_target(points, count, source=str(path))
 
 
-def _real(values: Any, path: Path) -> np.ndarray:
+def checked_target(points: Any, count: int | None = None,
+                   source: str | None = None) -> np.ndarray:
+    """Target points as an (N, 3) float64 array (m), or one line naming what is wrong.
+
+    Parameters
+    ----------
+    points : array_like (N, 3), m
+        Real numbers.
+    count : int, optional
+        The number of droplets the design releases; N must equal it.
+    source : str, optional
+        The file the points came from, for the message.
+
+    Raises
+    ------
+    InputError
+        Complex or non-numeric values, another shape, no points, another count than
+        ``count``, or points Pi cannot be scored against (:func:`check_target_points`).
+    """
+    # "target: 'path' holds ..." for a file, "target: the points hold ..." for an array
+    subject, holds = (f"target: '{source}'", "holds") if source else ("target: the points", "hold")
+    array = _real(points, source)
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise InputError(f"{subject} must be N x 3 (x, y, z of each droplet), got shape "
+                         f"{array.shape}")
+    if array.shape[0] == 0:
+        raise InputError(f"{subject} {holds} no points")
+    array = np.ascontiguousarray(array)
+    if not np.isfinite(array).all():
+        raise InputError(f"{subject} {holds} non-finite values (inf or nan)")
+    check_target_points(array)
+    if count is not None and array.shape[0] != count:
+        noun = "droplet" if array.shape[0] == 1 else "droplets"
+        where = f"target: '{source}'" if source else "target:"
+        raise InputError(f"{where} has {array.shape[0]} {noun}, the design releases {count}")
+    return array
+
+
+def _real(values: Any, source: str | Path | None) -> np.ndarray:
+    """``values`` as float64, refused in one line if they are complex or not numbers."""
+    subject, holds = (f"target: '{source}'", "holds") if source else ("target: the points", "hold")
     array = np.asarray(values)
     if np.iscomplexobj(array):
-        raise InputError(f"target: '{path}' holds complex numbers; landing points are real")
+        raise InputError(f"{subject} {holds} complex numbers; landing points are real")
     if array.dtype.kind not in "biuf":
-        raise InputError(f"target: '{path}' holds {array.dtype} values, not numbers")
+        raise InputError(f"{subject} {holds} {array.dtype} values, not numbers")
     return np.asarray(array, dtype=float)
 
 
@@ -145,8 +183,8 @@ def _read_csv(path: Path) -> np.ndarray:
         try:
             values = [float(c) for c in cells]
         except ValueError:
-            if not rows and number == _first_line(text):
-                continue  # a header
+            if not rows and number == _first_line(text) and not any(map(_is_number, cells)):
+                continue  # a header: no cell is a number
             raise InputError(f"target: '{path}' line {number}: expected three numbers "
                              f"x, y, z, got '{line[:40]}'") from None
         if len(values) != 3:
@@ -156,6 +194,14 @@ def _read_csv(path: Path) -> np.ndarray:
     if not rows:
         raise InputError(f"target: '{path}' holds no points (an empty CSV file)")
     return np.array(rows, dtype=float)
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
 
 
 def _first_line(text: str) -> int:
@@ -201,6 +247,10 @@ def check_target_points(points: np.ndarray) -> None:
                          f"{np.abs(points).max():.3g} m): their distances from the origin, "
                          "Pi's denominator, overflow")
     if not total > 0:
+        if np.any(points != 0.0):
+            raise InputError(f"target: the points lie too close to the origin (at most "
+                             f"{np.abs(points).max():.3g} m out): their distances from it, "
+                             "Pi's denominator, underflow to 0")
         raise InputError("target: every point is at the origin, so Pi is undefined")
 
 

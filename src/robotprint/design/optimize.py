@@ -42,7 +42,7 @@ from robotprint.design.refine import Refinement, distinct, refine
 from robotprint.design.space import Design, load_design
 from robotprint.errors import InputError, check_whole_number
 from robotprint.integrate.status import FAILED, FAILED_CAUSES, LANDED, NAMES
-from robotprint.io import check_target_points, json_safe, load_target, read_target_meta
+from robotprint.io import checked_target, json_safe, load_target, read_target_meta
 from robotprint.outdir import API, CLI, OutputFolder, Words
 from robotprint.parallel import Distributed, Executor, make_executor
 from robotprint.progress import Progress
@@ -209,13 +209,10 @@ def optimize(
         target_meta = read_target_meta(target) if target_meta is None else target_meta
         points = load_target(target, count)
     elif isinstance(target, np.ndarray):
-        points = target
+        points = checked_target(target, count)
     else:
         raise InputError(f"target: give an (N, 3) array of points (m) or a target file, got "
                          f"{type(target).__name__}")
-    if points.shape != (count, 3):
-        raise InputError(f"target: has {points.shape[0]} droplets, the design releases {count}")
-    check_target_points(points)
     if optimizer not in OPTIMIZERS:
         raise InputError(f"optimizer: '{optimizer}' is not {' | '.join(OPTIMIZERS)}")
     if resume and out is None:
@@ -309,11 +306,13 @@ def run_identity(design: Design, points: np.ndarray, seed: int, optimizer: str) 
 
 
 def design_warnings(design: Design, best: dict[str, float],
-                    target_meta: dict[str, Any] | None = None) -> list[str]:
+                    target_meta: dict[str, Any] | None = None,
+                    cost: float | None = None) -> list[str]:
     """One line per reason to doubt a result.
 
     - The best design sits on a bound of its search box (within 1e-6 of the box's
-      width): the optimum may lie outside, so the box should be widened.
+      width): the optimum may lie outside, so the box should be widened. Not said when
+      its ``cost`` (Pi) is 0: nothing outside the box can print the target better.
     - The target records that another model made it (``target_meta["model"]``, as
       :func:`robotprint.io.save_target` stores it) or another scheme: then Pi cannot
       reach 0 even at the design that made it.
@@ -331,7 +330,7 @@ def design_warnings(design: Design, best: dict[str, float],
         if value <= low + tol or value >= high - tol:
             side = "lower" if value <= low + tol else "upper"
             on_bound.append(f"{name} = {value:.6g} on its {side} bound of [{low:g}, {high:g}]")
-    if on_bound:
+    if on_bound and cost != 0.0:
         out.append("the best design sits on the bound of its search box (" +
                    "; ".join(on_bound) + "): the optimum may lie outside, widen the bounds")
     meta = target_meta or {}
@@ -473,7 +472,8 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
                              top_history=top_history, wall_time=wall,
                              designs_per_second=problem.evaluations / wall if wall > 0 else 0.0,
                              gradient=gradient, cost_relaxed=relaxed, trace=trace)
-    outcome.warnings = design_warnings(design, outcome.design, target_meta)
+    outcome.warnings = design_warnings(design, outcome.design, target_meta,
+                                       outcome.cost)
     unlanded = unlanded_warning(problem.problem,
                                 np.array([outcome.design[n] for n in design.space.names]))
     if unlanded:

@@ -24,7 +24,7 @@ from robotprint.errors import InputError
 from robotprint.freefall import freefall_costs, landing_from_release
 from robotprint.integrate import Droplets, Outcome, get_scheme, integrate, settings_for
 from robotprint.integrate.many import many_body, run_many
-from robotprint.io import check_target_points
+from robotprint.io import checked_target
 from robotprint.physics.coulomb import pixel_array
 from robotprint.physics.kinematics import dispenser_state, release_states
 from robotprint.physics.materials import droplet_properties
@@ -52,14 +52,9 @@ class Problem:
     """Base class: bookkeeping shared by every objective (see the module docstring)."""
 
     def __init__(self, design: Design, target: np.ndarray) -> None:
-        count = design.scenario.release_times().size
-        if target.shape != (count, 3):
-            raise InputError(f"target: has {target.shape[0]} droplets, the design releases "
-                             f"{count}")
-        check_target_points(target)
+        self.target = checked_target(target, design.scenario.release_times().size)
         self.design = design
         self.space: DesignSpace = design.space
-        self.target = np.ascontiguousarray(target, dtype=float)
         self.evaluations = 0
         self.last_pruned = np.zeros(0, dtype=bool)
 
