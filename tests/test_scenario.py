@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -83,8 +84,35 @@ def test_unknown_keys_and_sections_are_refused(assignment, tmp_path):
         assignment.with_overrides({"robot.rates": 1.0})
     path = tmp_path / "bad.toml"
     path.write_text("[arm]\nrates = [1, 2, 3]\ncolour = 'red'\n")
-    with pytest.raises(rp.InputError, match="arm.colour: unknown key"):
+    # the line says what is allowed: the section's keys, and the nearest of them
+    arm_keys = "(keys: base, link_lengths, initial_angles, rates)"
+    with pytest.raises(rp.InputError, match=re.escape(f"arm.colour: unknown key {arm_keys}")):
         rp.load_scenario(path)
+    path.write_text("[arm]\nratez = [1, 2, 3]\n")
+    with pytest.raises(rp.InputError, match=re.escape(
+            f"arm.ratez: unknown key; did you mean rates? {arm_keys}")):
+        rp.load_scenario(path)
+    path.write_text("[colour]\nx = 1\n")
+    with pytest.raises(rp.InputError, match=r"colour: unknown key \(keys: name, description, "
+                       r"arm, extrusion, .*numerics"):
+        rp.load_scenario(path)
+
+
+def test_a_pattern_and_a_mask_in_one_call_are_refused_as_in_one_file(assignment):
+    """bed.pattern and bed.pixel_mask are two ways to give one layout: both in one TOML
+    file is refused, and so is both in one with_overrides or replace (the last given
+    silently won); one after the other, the later replaces the earlier."""
+    mask = [[True] * 10 for _ in range(10)]
+    refusal = re.escape("bed.pattern: give bed.pattern or bed.pixel_mask, not both")
+    for call in (lambda: assignment.with_overrides({"bed.pattern": "all", "bed.pixel_mask": mask}),
+                 lambda: assignment.with_overrides({"bed.pixel_mask": mask, "bed.pattern": "all"}),
+                 lambda: assignment.replace(bed={"pixel_mask": mask, "pattern": "cross"})):
+        with pytest.raises(rp.InputError, match=refusal):
+            call()
+    crossed = assignment.replace(bed={"pattern": "cross"})
+    assert crossed.with_overrides({"bed.pixel_mask": mask}).bed.pattern is None
+    assert crossed.with_overrides({"bed.pixel_mask": mask}).pixel_charges().size == 100
+    assert np.count_nonzero(crossed.pixel_charges()) == 36
 
 
 def test_broken_toml_and_missing_files(tmp_path):

@@ -12,6 +12,7 @@ produce a scenario that a file could not.
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 import tomllib
@@ -541,9 +542,11 @@ class Scenario(_Section):
         data = self.to_dict()
         items = (overrides.items() if isinstance(overrides, Mapping)
                  else map(_override, overrides))
+        named = set()
         for key, value in items:
             set_path(data, key, _lists(value))
-            _one_bed_layout(data, key.split("[")[0])
+            named.add(key.split("[")[0])
+            _one_bed_layout(data, key.split("[")[0], named)
         return scenario_from_dict(data)
 
     def replace(self, **sections: Mapping[str, Any] | str) -> Scenario:
@@ -579,12 +582,14 @@ class Scenario(_Section):
             if not isinstance(value, Mapping):
                 raise InputError(f"{section}: give a mapping of field names to values, such "
                                  f"as {section}={{'{next(iter(model.model_fields))}': ...}}")
+            named = set()
             for key, item in value.items():
                 if key not in model.model_fields:
                     raise InputError(f"{section}.{key}: unknown key (keys: "
                                      f"{', '.join(model.model_fields)})")
                 data[section][key] = _lists(item)
-                _one_bed_layout(data, f"{section}.{key}")
+                named.add(f"{section}.{key}")
+                _one_bed_layout(data, f"{section}.{key}", named)
         return scenario_from_dict(data)
 
 
@@ -628,11 +633,15 @@ def check_memory(scenario: Scenario, record_interval: float = 0.0, runs: int = 1
             f"numerics.max_memory={math.ceil(need)}")
 
 
-def _one_bed_layout(data: dict[str, Any], key: str) -> None:
-    """After setting ``bed.pattern`` drop an inherited ``bed.pixel_mask``, and back."""
+def _one_bed_layout(data: dict[str, Any], key: str, named: set[str]) -> None:
+    """After setting ``bed.pattern`` drop an inherited ``bed.pixel_mask``, and back; both
+    among the keys ``named`` in one call is refused, as in one file."""
     bed = data.get("bed")
     if not isinstance(bed, dict):
         return
+    if {"bed.pattern", "bed.pixel_mask"} <= named and (
+            bed.get("pattern") is not None and bed.get("pixel_mask") is not None):
+        raise InputError("bed.pattern: give bed.pattern or bed.pixel_mask, not both")
     if key == "bed.pattern":
         bed.pop("pixel_mask", None)
     elif key == "bed.pixel_mask":
@@ -816,7 +825,12 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
     loc, info = _locate(err["loc"], model)
     kind, msg = err["type"], err["msg"]
     if kind == "extra_forbidden":
-        return f"{loc}: unknown key"
+        keys = _keys_beside(err["loc"], model)
+        if not keys:
+            return f"{loc}: unknown key"
+        close = difflib.get_close_matches(str(err["loc"][-1]), keys, n=1)
+        hint = f"; did you mean {close[0]}?" if close else ""
+        return f"{loc}: unknown key{hint} (keys: {', '.join(keys)})"
     if kind == "value_error":
         msg = msg.removeprefix("Value error, ")
         return msg if ":" in msg.split(" ")[0] else (f"{loc}: {msg}" if loc else msg)
@@ -879,6 +893,22 @@ def _locate(loc: tuple[Any, ...], model: type[BaseModel] | None) -> tuple[str, s
             parts.append(str(p))  # an unknown key, or no model to tell tags from names
             current = None
     return ".".join(parts), description
+
+
+def _keys_beside(loc: tuple[Any, ...], model: type[BaseModel] | None) -> list[str]:
+    """The field names of the table that holds the last part of ``loc`` ([] if unknown)."""
+    current: Any = model
+    for p in loc[:-1]:
+        fields = getattr(current, "model_fields", None)
+        if fields is not None and p in fields:
+            annotation = fields[p].annotation
+            current = annotation if isinstance(annotation, type) else None
+        elif isinstance(p, int) or not _is_name(p) or fields is None:
+            continue  # an index, or pydantic's tag of a union member
+        else:
+            return []
+    fields = getattr(current, "model_fields", None)
+    return list(fields) if fields else []
 
 
 def _is_name(part: Any) -> bool:
