@@ -354,6 +354,26 @@ def test_a_deposit_keeps_its_charge_or_loses_it_with_the_time_constant(tmp_path)
     assert np.array_equal(again.deposits.partner, result.deposits.partner)
 
 
+def test_a_deposits_field_fades_with_its_charge():
+    """tau = 1 ms: a droplet flying past a deposit 20-40 ms after it landed feels e^-19 of
+    its charge, so (gravity off) it keeps its straight line, r0 + v t, to 1e-9 m; a
+    deposit that kept its whole charge (1e-9 C each) in the field would push it by about
+    K q^2 t^2 / (2 m d^2) ~ 1 mm as it passes 3 mm above."""
+    base = scenario(**{"physics.gravity": "off", "numerics.dt": 1e-4})
+    sc = base.with_overrides({
+        "physics.interactions": "coulomb", "bed.deposit_charge_decay": 1e-3,
+        "material.charge_density": [0.0, charge_density_for(1e-9, base)]})
+    # the first lands at about 1 ms; the second leaves at 20 ms, 4 mm up, along +x
+    initial = np.array([[0.0, 0.002, 0.0, 0.0, -1.0, 0.0, 400.0],
+                        [-0.01, 0.004, 0.0, 1.0, 0.0, 0.0, 400.0]])
+    many = run_many(sc, initial, np.array([0.0, 0.02]), 0.04)
+    assert many.outcome.status[0] == LANDED
+    np.testing.assert_allclose(many.outcome.final[1, :3], [0.01, 0.004, 0.0], atol=1e-9)
+    kept = run_many(sc.with_overrides({"bed.deposit_charge_decay": None}), initial,
+                    np.array([0.0, 0.02]), 0.04)
+    assert np.linalg.norm(kept.outcome.final[1, :3] - [0.01, 0.004, 0.0]) > 1e-4
+
+
 def test_a_stacked_print_writes_its_structure_figures_and_vtk_spheres(tmp_path):
     sc = rp.load_scenario("assignment", [
         "arm.rates=[0.0, 0.0, 10.0]", "numerics.release_interval=3", "numerics.scheme=rk4",

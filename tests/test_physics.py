@@ -138,6 +138,19 @@ def test_lorentz_force_is_q_v_cross_b():
     np.testing.assert_allclose(lorentz.lorentz(*r, *v, p), qm * np.cross(v, b), rtol=1e-13)
 
 
+def test_lorentz_force_through_the_model_takes_b_where_the_droplet_is(assignment):
+    """The scenario's B0 and G reach the law: q/m v x (B0 + G r) by hand, at a point away
+    from the origin (a packing of B0 alone passed the law's own test and the cyclotron's,
+    whose G is 0). q/m = 0.25 * 1e6 / 3250 C/kg."""
+    sc = only(assignment, lorentz="on").with_overrides({
+        "material.charge_density": [0.0, 1e6], "fields.magnetic_field": list(B0),
+        "fields.magnetic_gradient": [list(row) for row in GRADIENT]})
+    r, v = np.array([0.1, 0.3, -0.2]), np.array([1.0, 2.0, -0.5])
+    got = derivatives(pack(sc), np.array([*r, *v, 400.0]))[0]
+    b = np.asarray(B0) + np.asarray(GRADIENT) @ r
+    np.testing.assert_allclose(got[3:6], 0.25 * 1e6 / 3250 * np.cross(v, b), rtol=1e-12)
+
+
 def test_a_charged_droplet_circles_in_a_uniform_field(assignment):
     """Cyclotron motion: radius m v / (|q| B), period 2 pi m / (|q| B), and the sense of
     turning of q v x B."""
@@ -330,6 +343,28 @@ def test_a_masked_pixel_charges_the_place_its_row_and_column_name(assignment):
     k = 1 / (4 * math.pi * 8.854e-12)
     np.testing.assert_allclose(field[0], [0.0, k * -8e-5 / h**2, 0.0], rtol=1e-9, atol=1e-6)
     assert abs(field[1, 0]) > 0.1 * abs(field[1, 1])  # the other corner: far, and slanted
+
+
+def test_a_charge_table_charges_the_place_its_row_and_column_name(assignment):
+    """bed.pixel_charge as a table is table[z][x], as the mask is: on a 10 x 10 bed of side
+    s, a table that is 0 but for [9][0] charges the pixel at x = -s/2, z = +s/2 alone
+    (kq/h^2 straight up above it; a transposed table charged the other corner)."""
+    table = [[0.0] * 10 for _ in range(10)]
+    table[9][0] = -8e-5
+    sc = assignment.with_overrides({"bed.pixels": 10, "bed.pixel_charge": table})
+    half, h = sc.bed.size / 2, 0.1
+    field = rp.electric_field(sc, np.array([[-half, h, half], [half, h, -half]]))
+    k = 1 / (4 * math.pi * 8.854e-12)
+    np.testing.assert_allclose(field[0], [0.0, k * -8e-5 / h**2, 0.0], rtol=1e-9, atol=1e-6)
+    assert abs(field[1, 0]) > 0.1 * abs(field[1, 1])  # the other corner: far, and slanted
+
+
+def test_droplets_are_released_at_k_release_intervals_from_k_1(assignment):
+    """t_k = k * release_interval * dt, k = 1..N (the first droplet leaves after one
+    interval, not at t = 0): the assignment's dt = 1e-3 s, and an interval of 3 steps."""
+    np.testing.assert_allclose(assignment.release_times()[:3], [1e-3, 2e-3, 3e-3], rtol=1e-15)
+    sc = assignment.with_overrides({"numerics.release_interval": 3, "numerics.duration": 0.03})
+    np.testing.assert_allclose(sc.release_times(), 3e-3 * np.arange(1, 11), rtol=1e-14)
 
 
 def test_thermal_mass_rules_differ_when_the_heat_capacities_do(assignment):

@@ -222,6 +222,24 @@ MUTANTS: list[Mutant] = [
     _m("release-minus-extrusion", "physics/kinematics.py",
        "the droplet leaves the dispenser at v_dispenser - v_extrusion",
        ("states[..., 3:6] = velocity + dv", "states[..., 3:6] = velocity - dv", 1)),
+    # ---- found surviving by a second review (2026-12-21, later), each killed since -------
+    _m("lorentz-uniform-b", "physics/lorentz.py",
+       "the Lorentz force's packing passes B0 alone: B(r) = B0 + G r loses G r",
+       ("return [droplet.charge / droplet.mass, *field_parameters(scenario)]",
+        "return [droplet.charge / droplet.mass, *field_parameters(scenario)[:3], *[0.0] * 9]",
+        1)),
+    _m("charge-table-transposed", "scenario.py",
+       "bed.pixel_charge tables read as table[x][z] (the mask's misreading, for charges)",
+       ('return np.array(charge, dtype=float).ravel(order="F")',
+        'return np.array(charge, dtype=float).ravel(order="C")', 1)),
+    _m("deposit-field-keeps-charge", "integrate/many.py",
+       "a deposit's field keeps its whole charge; only the reported charge decays",
+       ("                scale = math.exp(-(t + nodes[s] * h - reference) / tau)",
+        "                scale = 1.0", 1), first="tests/test_manybody.py"),
+    _m("release-from-t0", "scenario.py",
+       "droplets released at t_k = (k - 1) interval dt: the first at t = 0",
+       ("return np.arange(1, count + 1) * num.release_interval * num.dt",
+        "return np.arange(count) * num.release_interval * num.dt", 1)),
 ]
 
 
