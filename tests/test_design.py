@@ -170,12 +170,12 @@ def test_the_bounded_least_squares_solver_against_independent_solutions():
     b = a @ np.array([0.2, 0.5, 0.7]) + 0.01 * rng.standard_normal(40)
     free = np.linalg.lstsq(a, b, rcond=None)[0]
     assert np.all((free > 0.0) & (free < 1.0))
-    u, _ = bounded_least_squares(lambda u: a @ u - b, lambda u, r: a, start, 50)
+    u, _, _ = bounded_least_squares(lambda u: a @ u - b, lambda u, r: a, start, 50)
     np.testing.assert_allclose(u, free, atol=1e-9)
     b = a @ np.array([0.2, 1.3, 0.4])  # its unbounded minimiser is outside the box
     reference = lsq_linear(a, b, bounds=(0.0, 1.0), tol=1e-14).x
     assert abs(reference[1] - 1.0) < 1e-12
-    u, _ = bounded_least_squares(lambda u: a @ u - b, lambda u, r: a, start, 50)
+    u, _, _ = bounded_least_squares(lambda u: a @ u - b, lambda u, r: a, start, 50)
     np.testing.assert_allclose(u, reference, atol=1e-9)
 
     def rosenbrock(v):
@@ -183,15 +183,27 @@ def test_the_bounded_least_squares_solver_against_independent_solutions():
         return np.array([10.0 * (y - x * x), 1.0 - x])
 
     jacobian = forward_differences(lambda vs: np.stack([rosenbrock(v) for v in vs]))
-    u, best = bounded_least_squares(rosenbrock, jacobian, np.array([0.2, 0.9]), 200)
+    u, best, _ = bounded_least_squares(rosenbrock, jacobian, np.array([0.2, 0.9]), 200)
     np.testing.assert_allclose(4.0 * u - 2.0, [1.0, 1.0], atol=1e-6)
     assert best < 1e-12
 
     def edge(v):  # not finite beyond 0.7: a trial step there is rejected, not taken
         return np.array([v[0] - 0.9]) if v[0] <= 0.7 else np.array([np.nan])
 
-    u, best = bounded_least_squares(edge, lambda v, r: np.ones((1, 1)), np.array([0.5]), 60)
+    u, best, _ = bounded_least_squares(edge, lambda v, r: np.ones((1, 1)), np.array([0.5]),
+                                       60)
     assert 0.6 < u[0] <= 0.7 and np.isfinite(best)
+    # why it stopped, one line each
+    line = lambda u: np.array([u[0] - 0.25])  # noqa: E731
+    ones = lambda u, r: np.ones((1, 1))  # noqa: E731
+    assert bounded_least_squares(line, ones, np.array([0.5]), 1)[2] == "the evaluations are spent"
+    assert bounded_least_squares(line, ones, np.array([0.25]), 9)[2] == "the sum of squares is 0"
+    assert bounded_least_squares(lambda u: np.array([np.nan]), ones, np.array([0.5]), 9)[2] == \
+        "the residuals are not finite at the start"
+    assert bounded_least_squares(line, lambda u, r: np.full((1, 1), np.nan),
+                                 np.array([0.5]), 9)[2] == "the Jacobian is not finite"
+    held = bounded_least_squares(lambda u: np.array([u[0] + 1.0]), ones, np.array([0.5]), 9)
+    assert held[0][0] == 0.0 and held[2].startswith("the gradient is 0 in every coordinate")
 
 
 def test_full_model_objective_matches_simulate(small):
@@ -399,3 +411,23 @@ def test_a_design_on_a_bound_that_prints_the_target_exactly_is_not_doubted():
     doubted = design_warnings(design, best, cost=1e-12)
     assert len(doubted) == 1 and "on its lower bound" in doubted[0]
     assert design_warnings(design, best) == doubted  # no cost given: as before
+
+
+def test_a_target_written_with_z_up_is_named_in_a_warning():
+    """Landing points lie on the bed, y = 0 with y up. The course's target with y and z
+    swapped (the droplets' heights set to their z) cannot be matched, and says so; the
+    target itself, and one with 1 mm of noise in y, do not."""
+    from robotprint.design.optimize import design_warnings
+    from robotprint.io import course_target
+
+    design = load_design("part2")
+    best = design.space.as_dict(design.space.lower + 0.5 * design.space.width)
+    target = course_target()
+    assert design_warnings(design, best, target=target) == []
+    noisy = target + [0.0, 1e-3, 0.0] * np.random.default_rng(0).standard_normal(target.shape)
+    assert design_warnings(design, best, target=noisy) == []
+    swapped = target[:, [0, 2, 1]]
+    warned = design_warnings(design, best, target=swapped)
+    assert len(warned) == 1 and warned[0].startswith("the target's points lie off the bed's "
+                                                     "plane y = 0 (median |y| = ")
+    assert "swap its y and z" in warned[0]

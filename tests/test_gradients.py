@@ -519,3 +519,26 @@ def test_gradient_least_squares_is_the_same_bits_whatever_blas_kernels_the_cpu_g
     assert outputs["default"].count("\n") == 1
     assert outputs["default"].split()[-1] == "30"  # every evaluation was taken
     assert len(set(outputs.values())) == 1, outputs
+
+
+def test_a_least_squares_run_checkpointed_by_scipys_solver_is_another_run(tmp_path):
+    """Since the gradient's least squares runs the project's own solver, a run saved by
+    SciPy's (the identity as it was: design, target, seed, optimizer) is not resumed
+    with the other solver's steps; runs by L-BFGS-B keep their identity."""
+    import hashlib
+
+    from robotprint.design.optimize import run_identity
+
+    squares = _small_bed(tmp_path, gradient='method = "least_squares"', name="s.toml")
+    quasi_newton = _small_bed(tmp_path, name="q.toml")
+    points = np.ones((squares.scenario.droplet_count(), 3))
+
+    def before(design, optimizer):
+        text = (design.digest(stopping=True) + hashlib.sha256(points.tobytes()).hexdigest()
+                + "0" + optimizer)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    for optimizer in ("gradient", "hybrid"):
+        assert run_identity(squares, points, 0, optimizer) != before(squares, optimizer)
+        assert run_identity(quasi_newton, points, 0, optimizer) == before(quasi_newton,
+                                                                           optimizer)

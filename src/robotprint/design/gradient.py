@@ -324,11 +324,10 @@ def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpac
         evaluate(u)
         return last["jacobian"]
 
-    bounded_least_squares(residuals, jacobian, u0, settings.max_iterations)
-    if seen["count"] >= settings.max_iterations:
+    _, _, reason = bounded_least_squares(residuals, jacobian, u0, settings.max_iterations)
+    if reason == "the evaluations are spent":
         return f"gradient.max_iterations = {settings.max_iterations} evaluations spent"
-    return ("stopped: the step fell below 1e-12 of the box, no coordinate could move, or the "
-            "residuals or their Jacobian were not finite")
+    return reason
 
 
 def _total_limit(space: DesignSpace, spec: Any) -> dict[str, Any]:

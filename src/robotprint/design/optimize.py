@@ -7,10 +7,11 @@ it (each file atomically):
 
 - ``best.json``: the best design by parameter name, its cost, the cost before refinement,
   the model (and, for the full model, the scheme) and any warnings (a best design on a
-  bound of its search box, a target made by another model);
+  bound of its search box, a target made by another model or off the bed's plane,
+  droplets of the best design that did not land);
 - ``top.csv``: the best distinct designs with their costs;
 - ``history.csv``: generation, best, mean of parents, mean of population, evaluations,
-  wall time;
+  pruned (strings dropped early), wall time;
 - ``convergence.png`` and ``pattern.png`` (the best pattern over the target);
 - ``charges.png``: the best design's charge map, for a design with a table of the bed;
 - ``checkpoint.json``: the GA's state after the last generation, or the gradient
@@ -183,7 +184,8 @@ def optimize(
     -------
     OptimizeResult
         ``warnings`` lists, one line each, a best design on a bound of its search box
-        and a target made by another model (also written to ``best.json``).
+        (unless Pi = 0), a target made by another model or off the bed's plane, and
+        droplets of the best design that did not land (also written to ``best.json``).
 
     Raises
     ------
@@ -293,21 +295,30 @@ def _held(folder: OutputFolder, task: Callable[[], OptimizeResult]) -> OptimizeR
     return value
 
 
+#: Marks the runs whose gradient stage is least squares on the project's own solver (since
+#: 2026-12-21; SciPy's before): a checkpoint of such a run made before is another run's.
+LEAST_SQUARES_SOLVER = "bounded-levenberg-marquardt"
+
+
 def run_identity(design: Design, points: np.ndarray, seed: int, optimizer: str) -> str:
     """A hash of what makes two runs the same run: the resolved design, the target, the
     seed and the optimizer (a checkpoint or an output folder of another is refused). A GA
     run leaves out its stopping rule, so that it can be resumed with more generations;
-    the others keep it (a hybrid's first stage is not extended on resume)."""
+    the others keep it (a hybrid's first stage is not extended on resume). A gradient
+    stage by least squares adds its solver (:data:`LEAST_SQUARES_SOLVER`)."""
     points = np.ascontiguousarray(points, dtype=float)
+    solver = (LEAST_SQUARES_SOLVER if optimizer in ("gradient", "hybrid")
+              and design.spec.gradient.method == "least_squares" else "")
     return hashlib.sha256(
         (design.digest(stopping=optimizer != "ga")
          + hashlib.sha256(points.tobytes()).hexdigest() + f"{seed}"
-         + optimizer).encode()).hexdigest()
+         + optimizer + solver).encode()).hexdigest()
 
 
 def design_warnings(design: Design, best: dict[str, float],
                     target_meta: dict[str, Any] | None = None,
-                    cost: float | None = None) -> list[str]:
+                    cost: float | None = None,
+                    target: np.ndarray | None = None) -> list[str]:
     """One line per reason to doubt a result.
 
     - The best design sits on a bound of its search box (within 1e-6 of the box's
@@ -316,8 +327,19 @@ def design_warnings(design: Design, best: dict[str, float],
     - The target records that another model made it (``target_meta["model"]``, as
       :func:`robotprint.io.save_target` stores it) or another scheme: then Pi cannot
       reach 0 even at the design that made it.
+    - The ``target`` points (N, 3) m lie off the bed's plane y = 0, their median height
+      above a tenth of their median distance from the y axis (a stack of deposits is
+      far flatter): a target written with z up, which no landing points can match.
     """
     out = []
+    if target is not None:
+        height = float(np.median(np.abs(target[:, 1])))
+        spread = float(np.median(np.hypot(target[:, 0], target[:, 2])))
+        if height > 0.1 * spread:
+            out.append(f"the target's points lie off the bed's plane y = 0 (median |y| = "
+                       f"{height:.3g} m, median distance from the y axis {spread:.3g} m): "
+                       "droplets land on the bed, the x-z plane with y up, so Pi cannot "
+                       "reach 0; if the target was written with z up, swap its y and z")
     space = design.space
     on_bound = []
     inside = set(np.arange(space.size)) - set(space.scalar_columns.tolist())
@@ -473,7 +495,7 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
                              designs_per_second=problem.evaluations / wall if wall > 0 else 0.0,
                              gradient=gradient, cost_relaxed=relaxed, trace=trace)
     outcome.warnings = design_warnings(design, outcome.design, target_meta,
-                                       outcome.cost)
+                                       outcome.cost, points)
     unlanded = unlanded_warning(problem.problem,
                                 np.array([outcome.design[n] for n in design.space.names]))
     if unlanded:

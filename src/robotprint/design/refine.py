@@ -149,7 +149,8 @@ def forward_differences(residuals_many: Callable[[np.ndarray], np.ndarray],
 
 def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
                           jacobian: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                          u0: np.ndarray, max_evaluations: int) -> tuple[np.ndarray, float]:
+                          u0: np.ndarray, max_evaluations: int
+                          ) -> tuple[np.ndarray, float, str]:
     """Minimise sum(r(u)^2) over the unit box [0, 1]^d by Levenberg-Marquardt.
 
     Each iteration takes the Jacobian, fixes the coordinates on a bound whose gradient
@@ -173,8 +174,9 @@ def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
 
     Returns
     -------
-    (u (d,), sum of squares at u). Non-finite residuals at a trial step reject it; at
-    the start, or in the Jacobian or its products, they end the iteration where it is.
+    (u (d,), sum of squares at u, why it stopped: one line). Non-finite residuals at a
+    trial step reject it; at the start, or in the Jacobian or its products, they end the
+    iteration where it is.
     """
     u = np.clip(np.asarray(u0, dtype=float), 0.0, 1.0)
     r = residuals(u)
@@ -183,15 +185,26 @@ def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
     damping = 1e-6
     growth = 2.0
     scale = None
-    while evaluations < max_evaluations and np.isfinite(best) and best > 0.0:
+    reason = "the evaluations are spent"
+    while evaluations < max_evaluations:
+        if not np.isfinite(best):
+            reason = "the residuals are not finite at the start"
+            break
+        if best == 0.0:
+            reason = "the sum of squares is 0"
+            break
         jac = jacobian(u, r)
         if not np.isfinite(jac).all():
+            reason = "the Jacobian is not finite"
             break
         a, g = _normal_equations(np.ascontiguousarray(jac), r)
         if not (np.isfinite(a).all() and np.isfinite(g).all()):
+            reason = "the Jacobian's products overflow"
             break
         free = np.flatnonzero(~(((u <= 0.0) & (g > 0.0)) | ((u >= 1.0) & (g < 0.0))))
         if free.size == 0 or np.max(np.abs(g[free])) == 0.0:
+            reason = ("the gradient is 0 in every coordinate not held on a bound (a "
+                      "minimum in the box)")
             break
         # Marquardt's damping, each coordinate by the largest diagonal of J^T J it has had
         # (as MINPACK does): steps that do not depend on the units of the parameters
@@ -203,12 +216,15 @@ def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
             if not definite:
                 damping *= 2.0
                 if not np.isfinite(damping):
+                    reason = "the damping overflowed (no descent step found)"
                     break
                 continue
             trial = u.copy()
             trial[free] = np.clip(u[free] + p, 0.0, 1.0)
             step = trial - u
             if np.max(np.abs(step)) <= STEP_TOLERANCE:
+                reason = (f"the step is below {STEP_TOLERANCE:g} of the box in every "
+                          "coordinate")
                 break
             r_trial = residuals(trial)
             evaluations += 1
@@ -226,10 +242,11 @@ def bounded_least_squares(residuals: Callable[[np.ndarray], np.ndarray],
             damping *= growth
             growth *= 2.0
             if not np.isfinite(damping):
+                reason = "the damping overflowed (no descent step found)"
                 break
         if not moved:
             break
-    return u, best
+    return u, best, reason
 
 
 def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400,
@@ -272,7 +289,7 @@ def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400,
         c0 = cost(problem.landing(x0), problem.target)
         x, c1 = x0, c0
         if np.isfinite(c0):
-            u, _ = bounded_least_squares(residuals, jacobian,
+            u, _, _ = bounded_least_squares(residuals, jacobian,
                                          (x0 - space.lower) / space.width, max_evaluations)
             fitted = design_of(u)
             c1 = cost(problem.landing(fitted), problem.target)
