@@ -66,6 +66,8 @@ def workdir(tmp_path, monkeypatch):
     # a first row with numbers in it is a broken row, not a header to skip
     (tmp_path / "bad-first.csv").write_text(
         "0.1,0.2,oops\n" + "\n".join(f"{x:.17g},0,{z:.17g}" for x, _, z in points) + "\n")
+    (tmp_path / "nan-header.csv").write_text(  # a header whose third name float() reads
+        "x,y,nan\n" + "\n".join(f"{x:.17g},0,{z:.17g}" for x, _, z in points[:5]) + "\n")
     (tmp_path / "not-a-zip.npz").write_bytes(b"\x80\x04 not a zip archive" + bytes(64))
     np.savez(tmp_path / "objects.npz", ri=np.array([{"x": 1}] * 3, dtype=object))
     save_target(points * 1e-300, tmp_path / "tiny.npz")
@@ -237,6 +239,8 @@ CASES = [
     (["optimize", "part2", "--target", "target.txt", "--out", "o"], ".mat, .npz or .csv"),
     (["optimize", "part2", "--target", "bad-first.csv", "--out", "o"],
      "line 1: expected three numbers x, y, z, got '0.1,0.2,oops'"),
+    (["optimize", "part2", "--target", "nan-header.csv", "--out", "o"],
+     "has 5 droplets, the design releases 3000"),
     (["optimize", "part2", "--target", "not-a-zip.npz", "--out", "o"],
      "is not an .npz file (not a zip archive of NumPy arrays)"),
     (["optimize", "part2", "--target", "objects.npz", "--out", "o"],
@@ -529,6 +533,7 @@ def test_a_study_or_a_design_scored_on_droplets_that_could_not_be_integrated_say
         'parents = 2\ngenerations = 2\n[refine]\nenabled = false\n')
     target = np.ones((rp.load_scenario("assignment", ["numerics.duration=0.05"])
                       .release_times().size, 3))
+    target[:, 1] = 0.0  # on the bed's plane
     result = rp.optimize(str(workdir / "d.toml"), target, out=workdir / "d")
     best = json.loads((workdir / "d" / "best.json").read_text())
     count = target.shape[0]
@@ -642,10 +647,17 @@ def test_python_arguments_are_refused_by_name_before_a_folder_is_made(tmp_path):
                          (target.T, "got shape (3, 3000)"),
                          (target * (1 + 1j), "target: the points hold complex numbers"),
                          (target.astype(str), "target: the points hold <U"),
-                         (target[:1], "target: has 1 droplet, the design releases 3000")):
+                         (target[:1], "target: has 1 droplet, the design releases 3000"),
+                         (target[:0], "target: no points given (an array of shape (0, 3))")):
         with pytest.raises(rp.InputError, match=re.escape(words)):
             rp.optimize("part2", array, out=out)
         assert not out.exists()
+    from robotprint.io import checked_target
+
+    with pytest.raises(rp.InputError, match="not rows of different lengths"):
+        checked_target([[0.1, 0.0, 0.2], [0.1, 0.0]])
+    # an array of Python floats is numbers, as it was
+    np.testing.assert_array_equal(checked_target(target.astype(object), 3000), target)
     for call in (lambda: rp.load_scenario(None), lambda: rp.simulate(None)):
         with pytest.raises(rp.InputError, match="^scenario: give a preset name or a TOML path, "
                            "got None$"):

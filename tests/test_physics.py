@@ -330,28 +330,22 @@ def test_gravity_acts_along_each_of_its_components(assignment):
     np.testing.assert_array_equal(derivatives(pack(sc), state)[0, 3:6], g)
 
 
-def test_a_masked_pixel_charges_the_place_its_row_and_column_name(assignment):
-    """bed.pixel_mask is table[z][x]: on a 10 x 10 bed of side s, mask[9][0] alone is the
+def _one_pixel_named_9_0(value):
+    """A 10 x 10 table that is ``value`` at [9][0] and False or 0 elsewhere."""
+    table = [[type(value)()] * 10 for _ in range(10)]
+    table[9][0] = value
+    return table
+
+
+@pytest.mark.parametrize("layout", ["mask", "charge table"])
+def test_one_pixel_charges_the_place_its_row_and_column_name(assignment, layout):
+    """bed.pixel_mask and a bed.pixel_charge table are table[z][x]: on a 10 x 10 bed of
+    side s, [9][0] alone (mask[9][0] on, or a table of charges 0 but for [9][0]) is the
     pixel at x = -s/2, z = +s/2. Above it its field points straight up, kq/h^2 (every
-    preset pattern is symmetric about x = z, so a transposed mask would pass them)."""
-    mask = [[False] * 10 for _ in range(10)]
-    mask[9][0] = True
-    sc = assignment.with_overrides({"bed.pixels": 10, "bed.pixel_mask": mask,
-                                    "bed.pixel_charge": -8e-5})
-    half, h = sc.bed.size / 2, 0.1
-    field = rp.electric_field(sc, np.array([[-half, h, half], [half, h, -half]]))
-    k = 1 / (4 * math.pi * 8.854e-12)
-    np.testing.assert_allclose(field[0], [0.0, k * -8e-5 / h**2, 0.0], rtol=1e-9, atol=1e-6)
-    assert abs(field[1, 0]) > 0.1 * abs(field[1, 1])  # the other corner: far, and slanted
-
-
-def test_a_charge_table_charges_the_place_its_row_and_column_name(assignment):
-    """bed.pixel_charge as a table is table[z][x], as the mask is: on a 10 x 10 bed of side
-    s, a table that is 0 but for [9][0] charges the pixel at x = -s/2, z = +s/2 alone
-    (kq/h^2 straight up above it; a transposed table charged the other corner)."""
-    table = [[0.0] * 10 for _ in range(10)]
-    table[9][0] = -8e-5
-    sc = assignment.with_overrides({"bed.pixels": 10, "bed.pixel_charge": table})
+    preset pattern is symmetric about x = z, so a transposed mask or table passed them)."""
+    over = ({"bed.pixel_mask": _one_pixel_named_9_0(True), "bed.pixel_charge": -8e-5}
+            if layout == "mask" else {"bed.pixel_charge": _one_pixel_named_9_0(-8e-5)})
+    sc = assignment.with_overrides({"bed.pixels": 10, **over})
     half, h = sc.bed.size / 2, 0.1
     field = rp.electric_field(sc, np.array([[-half, h, half], [half, h, -half]]))
     k = 1 / (4 * math.pi * 8.854e-12)

@@ -109,6 +109,15 @@ def test_a_pattern_and_a_mask_in_one_call_are_refused_as_in_one_file(assignment)
                  lambda: assignment.replace(bed={"pixel_mask": mask, "pattern": "cross"})):
         with pytest.raises(rp.InputError, match=refusal):
             call()
+    # one of the two given as None is no layout: the other, given, is kept
+    diagonal = [[i == j for j in range(10)] for i in range(10)]
+    for layout in (assignment.with_overrides({"bed.pixel_mask": diagonal, "bed.pattern": None}),
+                   assignment.with_overrides({"bed.pattern": None, "bed.pixel_mask": diagonal}),
+                   assignment.replace(bed={"pixel_mask": diagonal, "pattern": None})):
+        assert np.count_nonzero(layout.pixel_charges()) == 10
+    with pytest.raises(rp.InputError, match=re.escape("arm.ratez: unknown key; did you mean "
+                                                      "rates? (keys: base, link_lengths")):
+        assignment.replace(arm={"ratez": 1.0})
     crossed = assignment.replace(bed={"pattern": "cross"})
     assert crossed.with_overrides({"bed.pixel_mask": mask}).bed.pattern is None
     assert crossed.with_overrides({"bed.pixel_mask": mask}).pixel_charges().size == 100

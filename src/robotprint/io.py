@@ -131,14 +131,14 @@ def checked_target(points: Any, count: int | None = None,
         Complex or non-numeric values, another shape, no points, another count than
         ``count``, or points Pi cannot be scored against (:func:`check_target_points`).
     """
-    # "target: 'path' holds ..." for a file, "target: the points hold ..." for an array
-    subject, holds = (f"target: '{source}'", "holds") if source else ("target: the points", "hold")
+    subject, holds = _subject(source)
     array = _real(points, source)
     if array.ndim != 2 or array.shape[1] != 3:
         raise InputError(f"{subject} must be N x 3 (x, y, z of each droplet), got shape "
                          f"{array.shape}")
     if array.shape[0] == 0:
-        raise InputError(f"{subject} {holds} no points")
+        raise InputError(f"target: '{source}' holds no points" if source else
+                         "target: no points given (an array of shape (0, 3))")
     array = np.ascontiguousarray(array)
     if not np.isfinite(array).all():
         raise InputError(f"{subject} {holds} non-finite values (inf or nan)")
@@ -150,10 +150,25 @@ def checked_target(points: Any, count: int | None = None,
     return array
 
 
+def _subject(source: str | Path | None) -> tuple[str, str]:
+    """"target: 'path' holds ..." for a file, "target: the points hold ..." for an array."""
+    return (f"target: '{source}'", "holds") if source else ("target: the points", "hold")
+
+
 def _real(values: Any, source: str | Path | None) -> np.ndarray:
-    """``values`` as float64, refused in one line if they are complex or not numbers."""
-    subject, holds = (f"target: '{source}'", "holds") if source else ("target: the points", "hold")
-    array = np.asarray(values)
+    """``values`` as float64, refused in one line if they are complex or not numbers (an
+    array of Python objects is taken if every one is a real number)."""
+    subject, holds = _subject(source)
+    try:
+        array = np.asarray(values)
+    except ValueError:  # a ragged list
+        raise InputError(f"{subject} must be N x 3 numbers (x, y, z of each droplet), not "
+                         "rows of different lengths") from None
+    if array.dtype.kind == "O":
+        try:
+            array = array.astype(float)
+        except (TypeError, ValueError):
+            raise InputError(f"{subject} {holds} object values, not numbers") from None
     if np.iscomplexobj(array):
         raise InputError(f"{subject} {holds} complex numbers; landing points are real")
     if array.dtype.kind not in "biuf":
@@ -183,8 +198,8 @@ def _read_csv(path: Path) -> np.ndarray:
         try:
             values = [float(c) for c in cells]
         except ValueError:
-            if not rows and number == _first_line(text) and not any(map(_is_number, cells)):
-                continue  # a header: no cell is a number
+            if not rows and number == _first_line(text) and not any(map(_is_finite, cells)):
+                continue  # a header: no cell is a finite number (a column may be "nan")
             raise InputError(f"target: '{path}' line {number}: expected three numbers "
                              f"x, y, z, got '{line[:40]}'") from None
         if len(values) != 3:
@@ -196,12 +211,11 @@ def _read_csv(path: Path) -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
-def _is_number(cell: str) -> bool:
+def _is_finite(cell: str) -> bool:
     try:
-        float(cell)
+        return math.isfinite(float(cell))
     except ValueError:
         return False
-    return True
 
 
 def _first_line(text: str) -> int:

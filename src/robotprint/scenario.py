@@ -585,8 +585,8 @@ class Scenario(_Section):
             named = set()
             for key, item in value.items():
                 if key not in model.model_fields:
-                    raise InputError(f"{section}.{key}: unknown key (keys: "
-                                     f"{', '.join(model.model_fields)})")
+                    raise InputError(unknown_key(f"{section}.{key}", key,
+                                                 list(model.model_fields)))
                 data[section][key] = _lists(item)
                 named.add(f"{section}.{key}")
                 _one_bed_layout(data, f"{section}.{key}", named)
@@ -642,9 +642,10 @@ def _one_bed_layout(data: dict[str, Any], key: str, named: set[str]) -> None:
     if {"bed.pattern", "bed.pixel_mask"} <= named and (
             bed.get("pattern") is not None and bed.get("pixel_mask") is not None):
         raise InputError("bed.pattern: give bed.pattern or bed.pixel_mask, not both")
-    if key == "bed.pattern":
+    # the other layout goes unless this call named it too (then it is None: kept as given)
+    if key == "bed.pattern" and "bed.pixel_mask" not in named:
         bed.pop("pixel_mask", None)
-    elif key == "bed.pixel_mask":
+    elif key == "bed.pixel_mask" and "bed.pattern" not in named:
         bed.pop("pattern", None)
 
 
@@ -825,12 +826,7 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
     loc, info = _locate(err["loc"], model)
     kind, msg = err["type"], err["msg"]
     if kind == "extra_forbidden":
-        keys = _keys_beside(err["loc"], model)
-        if not keys:
-            return f"{loc}: unknown key"
-        close = difflib.get_close_matches(str(err["loc"][-1]), keys, n=1)
-        hint = f"; did you mean {close[0]}?" if close else ""
-        return f"{loc}: unknown key{hint} (keys: {', '.join(keys)})"
+        return unknown_key(loc, str(err["loc"][-1]), _keys_beside(err["loc"], model))
     if kind == "value_error":
         msg = msg.removeprefix("Value error, ")
         return msg if ":" in msg.split(" ")[0] else (f"{loc}: {msg}" if loc else msg)
@@ -893,6 +889,15 @@ def _locate(loc: tuple[Any, ...], model: type[BaseModel] | None) -> tuple[str, s
             parts.append(str(p))  # an unknown key, or no model to tell tags from names
             current = None
     return ".".join(parts), description
+
+
+def unknown_key(path: str, key: str, keys: list[str]) -> str:
+    """One line for an unknown ``key`` at ``path``: the table's ``keys`` and the nearest."""
+    if not keys:
+        return f"{path}: unknown key"
+    close = difflib.get_close_matches(key, keys, n=1)
+    hint = f"; did you mean {close[0]}?" if close else ""
+    return f"{path}: unknown key{hint} (keys: {', '.join(keys)})"
 
 
 def _keys_beside(loc: tuple[Any, ...], model: type[BaseModel] | None) -> list[str]:
