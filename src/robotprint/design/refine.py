@@ -290,7 +290,7 @@ def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400,
         x, c1 = x0, c0
         if np.isfinite(c0):
             u, _, _ = bounded_least_squares(residuals, jacobian,
-                                         (x0 - space.lower) / space.width, max_evaluations)
+                                            (x0 - space.lower) / space.width, max_evaluations)
             fitted = design_of(u)
             c1 = cost(problem.landing(fitted), problem.target)
             x = fitted if c1 < c0 else x0
