@@ -68,7 +68,7 @@ def load_target(path: str | Path, count: int | None = None) -> np.ndarray:
     InputError
         Missing, unreadable or empty file, a folder, no ``ri``, wrong shape, wrong count,
         complex or non-finite values, or points Pi cannot be scored against
-        (:func:`check_target_points`).
+        (:func:`checked_target`).
     """
     path = Path(path)
     if path.is_dir():
@@ -129,7 +129,9 @@ def checked_target(points: Any, count: int | None = None,
     ------
     InputError
         Complex or non-numeric values, another shape, no points, another count than
-        ``count``, or points Pi cannot be scored against (:func:`check_target_points`).
+        ``count``, or points Pi cannot be scored against: so far out that the sum of
+        their distances from the origin (Pi's denominator) overflows, so near that it
+        underflows, or all at the origin.
     """
     subject, holds = _subject(source)
     array = _real(points, source)
@@ -142,7 +144,20 @@ def checked_target(points: Any, count: int | None = None,
     array = np.ascontiguousarray(array)
     if not np.isfinite(array).all():
         raise InputError(f"{subject} {holds} non-finite values (inf or nan)")
-    check_target_points(array)
+    # Pi's denominator, the sum of the points' distances from the origin, must be > 0 and
+    # finite
+    with np.errstate(over="ignore"):
+        total = float(np.linalg.norm(array, axis=-1).sum())
+    if not math.isfinite(total):
+        raise InputError(f"target: the points lie too far out (up to "
+                         f"{np.abs(array).max():.3g} m): their distances from the origin, "
+                         "Pi's denominator, overflow")
+    if not total > 0:
+        if np.any(array != 0.0):
+            raise InputError(f"target: the points lie too close to the origin (at most "
+                             f"{np.abs(array).max():.3g} m out): their distances from it, "
+                             "Pi's denominator, underflow to 0")
+        raise InputError("target: every point is at the origin, so Pi is undefined")
     if count is not None and array.shape[0] != count:
         noun = "droplet" if array.shape[0] == 1 else "droplets"
         where = f"target: '{source}'" if source else "target:"
@@ -245,27 +260,6 @@ def read_target_meta(path: str | Path) -> dict[str, Any]:
     except Exception:  # no or unreadable meta: nothing is known
         return {}
     return meta if isinstance(meta, dict) else {}
-
-
-def check_target_points(points: np.ndarray) -> None:
-    """Refuse target points (N, 3) m that Pi cannot be scored against, in one line: values
-    that are not finite, points so far out that Pi's denominator (the sum of their
-    distances from the origin) overflows, or every point at the origin (a zero one)."""
-    points = np.asarray(points, dtype=float)
-    if not np.isfinite(points).all():
-        raise InputError("target: the points hold non-finite values (inf or nan)")
-    with np.errstate(over="ignore"):
-        total = float(np.linalg.norm(points, axis=-1).sum())
-    if not math.isfinite(total):
-        raise InputError(f"target: the points lie too far out (up to "
-                         f"{np.abs(points).max():.3g} m): their distances from the origin, "
-                         "Pi's denominator, overflow")
-    if not total > 0:
-        if np.any(points != 0.0):
-            raise InputError(f"target: the points lie too close to the origin (at most "
-                             f"{np.abs(points).max():.3g} m out): their distances from it, "
-                             "Pi's denominator, underflow to 0")
-        raise InputError("target: every point is at the origin, so Pi is undefined")
 
 
 def check_target_path(path: str | Path) -> None:

@@ -218,10 +218,7 @@ class DesignFile(_Table):
             if isinstance(value, ArrayParameter):
                 _check_array(name, value)
                 continue
-            low, high = value
-            if not (low < high and math.isfinite(high - low)):
-                raise ValueError(f"parameters.{name}: bounds must be finite with low < high "
-                                 f"and a finite width high - low (got [{low}, {high}])")
+            _check_bounds(f"parameters.{name}: bounds", *value)
         if all(n in self.parameters for n in ARRAY_PARAMETERS) and all(
                 isinstance(self.parameters[n], ArrayParameter) for n in ARRAY_PARAMETERS):
             raise ValueError("parameters: design bed.pixel_charge as a table or "
@@ -232,14 +229,19 @@ class DesignFile(_Table):
         return self
 
 
+def _check_bounds(where: str, low: float, high: float) -> None:
+    """Refuse bounds that are not finite with low < high and a finite width."""
+    if not (low < high and math.isfinite(high - low)):
+        raise ValueError(f"{where} must be finite with low < high and a finite width "
+                         f"high - low (got [{low}, {high}])")
+
+
 def _check_array(name: str, value: ArrayParameter) -> None:
     low, high = value.bounds
     if name not in ARRAY_PARAMETERS:
         raise ValueError(f"parameters.{name}: only {' and '.join(ARRAY_PARAMETERS)} can be "
                          "tables (a free parameter is otherwise [low, high])")
-    if not (low < high and math.isfinite(high - low)):
-        raise ValueError(f"parameters.{name}.bounds: must be finite with low < high and a "
-                         f"finite width high - low (got [{low}, {high}])")
+    _check_bounds(f"parameters.{name}.bounds:", low, high)
     if name == "bed.pixel_mask":
         if not 0.0 <= low < high <= 1.0:
             raise ValueError(f"parameters.{name}.bounds: a relaxed mask lies within [0, 1] "
