@@ -562,8 +562,10 @@ def test_late_bad_input_removes_the_folders_the_run_made_and_only_those(
     assert sorted(workdir.rglob("*")) == before  # a's own time changed, not what it holds
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
 def test_best_json_is_valid_json_when_no_design_can_be_scored(tmp_path):
-    """Rates near 1e300 rad/s overflow the free-fall closed form: every cost is NaN."""
+    """Rates near 1e300 rad/s overflow the free-fall closed form: every cost is NaN, said
+    in the run's warning, not in NumPy's overflow warnings."""
     import robotprint as rp
     from robotprint.design.space import load_design
     from robotprint.io import course_target

@@ -46,11 +46,17 @@ def _gravity(scenario: Any) -> np.ndarray:
 
 def landing_from_release(position: np.ndarray, velocity: np.ndarray,
                          gravity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Landing points (..., 3) m and flight times (...,) s from release states (..., 3)."""
+    """Landing points (..., 3) m and flight times (...,) s from release states (..., 3).
+
+    Release states so large that the closed form overflows give points that are not
+    finite, without NumPy's warnings: every caller reports them (a design that cannot be
+    scored, a target that is not finite).
+    """
     g = np.asarray(gravity, dtype=float)
     y0, vy = position[..., 1], velocity[..., 1]
-    t = (-vy - np.sqrt(vy * vy - 2.0 * g[1] * y0)) / g[1]
-    landing = position + velocity * t[..., None] + 0.5 * g * (t * t)[..., None]
+    with np.errstate(over="ignore", invalid="ignore"):
+        t = (-vy - np.sqrt(vy * vy - 2.0 * g[1] * y0)) / g[1]
+        landing = position + velocity * t[..., None] + 0.5 * g * (t * t)[..., None]
     landing[..., 1] = 0.0
     return landing, t
 
