@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -52,6 +53,29 @@ def test_compiled_costs_equal_the_numpy_closed_form(course_target):
                course_target)
     np.testing.assert_allclose(got, ref, rtol=1e-11)
     assert problem.evaluations == 16
+
+
+def test_cost_is_the_courses_measure_and_refuses_what_it_cannot_score():
+    """Pi by hand: targets 1 m and 2 m from the origin, the first missed by 1 m, gives
+    1 / 3; a population of two designs gives one Pi each. Inputs Pi cannot be computed
+    from are refused in one line naming the argument (they gave NumPy's broadcast
+    error, or a NaN)."""
+    target = [[1.0, 0.0, 0.0], [0.0, 0.0, 2.0]]
+    printed = [[1.0, 0.0, 1.0], [0.0, 0.0, 2.0]]
+    assert rp.cost(printed, target) == 1.0 / 3.0
+    np.testing.assert_array_equal(rp.cost([printed, target], target), [1.0 / 3.0, 0.0])
+    for generated, tgt, words in (
+            ([printed[0]], target, "generated: the landing points must be (..., 2, 3) to "
+                                   "match the target's 2 points, got shape (1, 3)"),
+            (np.zeros((2, 2, 2)), target, "got shape (2, 2, 2)"),
+            (np.array(printed) * 1j, target, "generated: the points hold complex numbers"),
+            (printed, np.zeros((2, 3)), "target: every point is at the origin"),
+            (printed, [[1.0, 0.0, np.nan]] * 2, "target: the points hold non-finite"),
+            (printed, np.ones((2, 3), dtype=bool), "target: the points hold bool values")):
+        with pytest.raises(rp.InputError, match=re.escape(words)):
+            rp.cost(generated, tgt)
+    # a landing point that is not finite makes that design's Pi not finite, not an error
+    assert math.isinf(rp.cost([[np.inf, 0.0, 0.0], [0.0, 0.0, 2.0]], target))
 
 
 def test_the_course_file_was_made_by_5pi_5pi_2pi_minus_pi(course_target):

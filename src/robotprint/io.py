@@ -84,16 +84,16 @@ def load_target(path: str | Path, count: int | None = None) -> np.ndarray:
             data = scipy.io.loadmat(path)
             if "ri" not in data:
                 raise InputError(f"target: '{path}' has no variable 'ri' (3 x N landing points)")
-            points = _from_3xn(_real(data["ri"], path), path)
+            points = _from_3xn(real_points(data["ri"], source=path), path)
         elif suffix == ".npz":
             if not zipfile.is_zipfile(path):
                 raise InputError(f"target: '{path}' is not an .npz file (not a zip archive "
                                  "of NumPy arrays)")
             with np.load(path) as data:
                 if "ri" in data:
-                    points = _from_3xn(_real(data["ri"], path), path)
+                    points = _from_3xn(real_points(data["ri"], source=path), path)
                 elif "landing_position" in data:
-                    points = _real(data["landing_position"], path)
+                    points = real_points(data["landing_position"], source=path)
                 else:
                     raise InputError(f"target: '{path}' has neither 'ri' nor 'landing_position'")
         elif suffix == ".csv":
@@ -134,7 +134,7 @@ def checked_target(points: Any, count: int | None = None,
         underflows, or all at the origin.
     """
     subject, holds = _subject(source)
-    array = _real(points, source)
+    array = real_points(points, source=source)
     if array.ndim != 2 or array.shape[1] != 3:
         raise InputError(f"{subject} must be N x 3 (x, y, z of each droplet), got shape "
                          f"{array.shape}")
@@ -165,15 +165,26 @@ def checked_target(points: Any, count: int | None = None,
     return array
 
 
-def _subject(source: str | Path | None) -> tuple[str, str]:
+def _subject(source: str | Path | None, name: str = "target") -> tuple[str, str]:
     """"target: 'path' holds ..." for a file, "target: the points hold ..." for an array."""
-    return (f"target: '{source}'", "holds") if source else ("target: the points", "hold")
+    return (f"{name}: '{source}'", "holds") if source else (f"{name}: the points", "hold")
 
 
-def _real(values: Any, source: str | Path | None) -> np.ndarray:
-    """``values`` as float64, refused in one line if they are complex or not numbers (an
-    array of Python objects is taken if every one is a real number)."""
-    subject, holds = _subject(source)
+def real_points(values: Any, name: str = "target",
+                source: str | Path | None = None) -> np.ndarray:
+    """``values`` as a float64 array, refused in one line if they are complex, boolean or
+    not numbers (an array of Python objects is taken if every one is a real number).
+
+    Parameters
+    ----------
+    values : array_like
+        Coordinates, m.
+    name : str
+        What they are, for the message ("target", "generated").
+    source : str or Path, optional
+        The file they came from, for the message.
+    """
+    subject, holds = _subject(source, name)
     try:
         array = np.asarray(values)
     except ValueError:  # a ragged list
@@ -186,7 +197,7 @@ def _real(values: Any, source: str | Path | None) -> np.ndarray:
             raise InputError(f"{subject} {holds} object values, not numbers") from None
     if np.iscomplexobj(array):
         raise InputError(f"{subject} {holds} complex numbers; landing points are real")
-    if array.dtype.kind not in "biuf":
+    if array.dtype.kind not in "iuf":
         raise InputError(f"{subject} {holds} {array.dtype} values, not numbers")
     return np.asarray(array, dtype=float)
 

@@ -33,6 +33,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from robotprint import atomic
+from robotprint.design.cost import pi_denominator, scaled_miss
 from robotprint.design.ga import checkpoint_text, read_checkpoint, run_ga
 from robotprint.design.problem import Problem
 from robotprint.design.refine import bounded_least_squares
@@ -285,7 +286,7 @@ def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpac
     lower, width = space.lower, space.width
     target = problem.target
     count = target.shape[0]
-    total = float(np.linalg.norm(target, axis=1).sum())
+    total = pi_denominator(target)
     scale = np.sqrt(count) / total  # residuals whose sum of squares is `squares`
     last: dict[str, Any] = {"u": None}
 
@@ -297,7 +298,7 @@ def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpac
         problem.evaluations += 1
         landing = found.landing[0]
         miss = landing - target
-        pi = float(np.linalg.norm(miss, axis=1).sum() / total)
+        pi = scaled_miss(landing, target, total)
         seen["count"] += 1
         seen["iteration"] = seen["count"] - 1
         if seen["count"] == 1:

@@ -18,7 +18,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from robotprint.design.cost import cost
+from robotprint.design.cost import pi_denominator, scaled_miss
 from robotprint.design.space import Design, DesignSpace
 from robotprint.errors import InputError
 from robotprint.freefall import freefall_costs, landing_from_release
@@ -53,6 +53,7 @@ class Problem:
 
     def __init__(self, design: Design, target: np.ndarray) -> None:
         self.target = checked_target(target, design.scenario.release_times().size)
+        self.denominator = pi_denominator(self.target)
         self.design = design
         self.space: DesignSpace = design.space
         self.evaluations = 0
@@ -70,7 +71,8 @@ class Problem:
         return _scored(self._costs(designs))
 
     def _costs(self, designs: np.ndarray) -> np.ndarray:
-        return np.array([cost(self.landing(x), self.target) for x in designs])
+        return np.array([scaled_miss(self.landing(x), self.target, self.denominator)
+                         for x in designs])
 
     def landing(self, design: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -174,7 +176,6 @@ class FullModelProblem(Problem):
         self.settings = settings_for(sc.numerics)
         self.times = sc.release_times()
         self.time_limit = sc.end_time() - self.times
-        self.denominator = float(np.linalg.norm(self.target, axis=1).sum())
         self.charge_column = (self.space.names.index("bed.pixel_charge")
                               if "bed.pixel_charge" in self.space.names else None)
         props = droplet_properties(sc.droplet, sc.material)
@@ -204,8 +205,7 @@ class FullModelProblem(Problem):
         if self.many:
             for row, x in enumerate(designs):
                 landing = self.outcome(x).final[:, :3]
-                costs[row] = np.linalg.norm(self.target - landing, axis=1).sum() / \
-                    self.denominator
+                costs[row] = scaled_miss(landing, self.target, self.denominator)
             self.last_pruned = pruned
             return _scored(costs)
         for rows, initial, model in self._batches(designs):

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from robotprint.design.cost import pi_denominator
 from robotprint.design.problem import FullModelProblem
 from robotprint.design.space import Design
 from robotprint.errors import InputError
@@ -81,7 +82,7 @@ def cost_gradient(landing: np.ndarray, jacobian: np.ndarray, target: np.ndarray,
     """
     miss = landing - target
     distance = np.linalg.norm(miss, axis=1)
-    total = float(np.linalg.norm(target, axis=1).sum())
+    total = pi_denominator(target)
     pi = float(distance.sum() / total)
     if objective == "pi":
         unit = np.divide(miss, distance[:, None], out=np.zeros_like(miss),
