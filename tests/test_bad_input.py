@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.io
 
 import robotprint as rp
 from robotprint import cli
@@ -71,6 +72,7 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "not-a-zip.npz").write_bytes(b"\x80\x04 not a zip archive" + bytes(64))
     np.savez(tmp_path / "objects.npz", ri=np.array([{"x": 1}] * 3, dtype=object))
     save_target(points * 1e-300, tmp_path / "tiny.npz")
+    scipy.io.savemat(tmp_path / "logical.mat", {"ri": (points != 0).T})  # MATLAB's logical
     (tmp_path / "junk.mat").write_bytes(b"MATLAB 5.0 but not really" + bytes(range(256)))
     (tmp_path / "target.txt").write_text("1 2 3\n")
     (tmp_path / "targetdir.mat").mkdir()
@@ -78,7 +80,6 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "taken" / "result.npz").mkdir()              # folders where files go
     (tmp_path / "taken" / "manifest.json").write_text(
         json.dumps({"status": "complete", "files": [], "identity": None}))
-    import scipy.io
 
     scipy.io.savemat(tmp_path / "complex.mat", {"ri": points.T * (1 + 1j)})
     scipy.io.savemat(tmp_path / "text.mat", {"ri": "not numbers"})
@@ -247,6 +248,10 @@ CASES = [
      "holds Python objects, not arrays of numbers"),
     (["optimize", "part2", "--target", "tiny.npz", "--out", "o"],
      "the points lie too close to the origin"),
+    (["optimize", "part2", "--target", "logical.mat", "--out", "o"],
+     "holds 'ri' as logical values, not numbers"),
+    (["target", "example", "--model", "freefall", "--set", "arm.base=[0,0.5,0]", "--out",
+      "t.npz"], "released below the bed (y < 0)"),
     (["optimize", "part2", "--target", "junk.mat", "--out", "o"], "cannot read"),
     (["optimize", "part2", "--target", "target.npz", "--out", "a-file/x"], "--out"),
     (["optimize", "design-latin1.toml", "--target", "target.npz", "--out", "o"], "not UTF-8"),

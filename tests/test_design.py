@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pytest
@@ -71,11 +72,38 @@ def test_cost_is_the_courses_measure_and_refuses_what_it_cannot_score():
             (np.array(printed) * 1j, target, "generated: the points hold complex numbers"),
             (printed, np.zeros((2, 3)), "target: every point is at the origin"),
             (printed, [[1.0, 0.0, np.nan]] * 2, "target: the points hold non-finite"),
-            (printed, np.ones((2, 3), dtype=bool), "target: the points hold bool values")):
+            (printed, np.ones((2, 3), dtype=bool), "target: the points hold bool values"),
+            ((np.array(printed) == 1.0).astype(object), target, "generated: the points "
+                                                                "hold object values"),
+            ([[None, 0.0, 0.0], [0.0, 0.0, 2.0]], target, "hold object values"),
+            (np.array([[1, "1", 0], [0, 0, 2]], dtype=object), target, "hold object values"),
+            (np.ma.masked_invalid([[np.nan, 0.0, 0.0], [0.0, 0.0, 2.0]]), target,
+             "generated: the points hold masked entries"),
+            ([[1.0, 0.0], [0.0, 0.0, 2.0]], target, "generated: the points must be (..., N, "
+                                                    "3) numbers"),
+            (printed, target[:1], "to match the target's 1 point, got shape (2, 3)")):
         with pytest.raises(rp.InputError, match=re.escape(words)):
             rp.cost(generated, tgt)
     # a landing point that is not finite makes that design's Pi not finite, not an error
     assert math.isinf(rp.cost([[np.inf, 0.0, 0.0], [0.0, 0.0, 2.0]], target))
+
+
+def test_free_fall_refuses_releases_that_have_no_landing():
+    """A droplet released below the bed whose upward speed cannot carry it to y = 0
+    (v_y^2 + 2 g y0 < 0, g > 0 the magnitude) has no landing point: the free fall names
+    how many, counted here from the release states, and says nothing through NumPy."""
+    sc = rp.load_scenario("example", {"arm.base": [0.0, 0.5, 0.0]})
+    _, states = rp.initial_states(sc)
+    g = -sc.fields.gravity[1]
+    unreachable = states[:, 4] ** 2 + 2.0 * g * states[:, 1] < 0.0
+    assert 0 < unreachable.sum() < unreachable.size
+    with pytest.raises(rp.InputError, match=re.escape(
+            f"free fall: {unreachable.sum()} of {unreachable.size} droplets have no landing "
+            f"point (droplet {np.flatnonzero(unreachable)[0]} the first): released below "
+            "the bed (y < 0)")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            rp.freefall_landing(sc)
 
 
 def test_the_course_file_was_made_by_5pi_5pi_2pi_minus_pi(course_target):

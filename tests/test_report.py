@@ -93,6 +93,15 @@ def test_tolerance_study_is_seeded_and_the_bed_forgives(small):
     assert np.all(zero.pi["with"] == 0) and np.all(zero.deviation["without"] == 0)
     with pytest.raises(rp.InputError, match="--rate-noise"):
         tolerance_study(sc, samples=3, rate_noise=-1)
+    # a print whose droplets all land at the origin has no Pi to measure against (it gave
+    # NaN): released above it with no sideways speed, in still air, with no charge
+    still = rp.load_scenario("example", {
+        "arm.rates": [0.0, 0.0, 0.0], "arm.base": [-1.0, 2.6, -0.5],
+        "air.velocity": [0.0, 0.0, 0.0], "bed.pixel_charge": 0.0,
+        "numerics.duration": 0.002, "material.charge_density": [0.0, 0.0]})
+    assert np.all(rp.initial_states(still)[1][:, [0, 2, 3, 5]] == 0.0)
+    with pytest.raises(rp.InputError, match="all end at the origin"):
+        tolerance_study(still, samples=2, angle_noise=0, rate_noise=0, extrusion_noise=0)
 
 
 def test_tolerance_cli(tmp_path):

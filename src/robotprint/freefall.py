@@ -48,9 +48,10 @@ def landing_from_release(position: np.ndarray, velocity: np.ndarray,
                          gravity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Landing points (..., 3) m and flight times (...,) s from release states (..., 3).
 
-    Release states so large that the closed form overflows give points that are not
-    finite, without NumPy's warnings: every caller reports them (a design that cannot be
-    scored, a target that is not finite).
+    A release below the bed, or so fast that the closed form overflows, gives a point
+    that is not finite, without NumPy's warnings: the callers report it
+    (:func:`freefall_landing` refuses it, the free-fall objective scores the design
+    +inf).
     """
     g = np.asarray(gravity, dtype=float)
     y0, vy = position[..., 1], velocity[..., 1]
@@ -76,11 +77,25 @@ def freefall_landing(scenario: Any, rates: np.ndarray | None = None,
     Returns
     -------
     (..., N, 3) m, in release order
+
+    Raises
+    ------
+    InputError
+        A droplet without a landing point: released below the bed (y < 0) or so fast
+        that the closed form overflows.
     """
     times = scenario.release_times()
     position, velocity = dispenser_state(scenario.arm, times, rates)
     dv = np.asarray(scenario.extrusion.velocity if extrusion is None else extrusion, float)
     landing, _ = landing_from_release(position, velocity + dv[..., None, :], _gravity(scenario))
+    lost = ~np.isfinite(landing).all(axis=-1)
+    if lost.any():
+        first = np.argwhere(lost)[0]
+        where = f"design {tuple(int(i) for i in first[:-1])}, " if first.size > 1 else ""
+        raise InputError(f"free fall: {int(lost.sum())} of {lost.size} droplets have no "
+                         f"landing point ({where}droplet {int(first[-1])} the first): "
+                         "released below the bed (y < 0), or so fast that the closed "
+                         "form overflows")
     return landing
 
 

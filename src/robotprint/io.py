@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -84,6 +85,8 @@ def load_target(path: str | Path, count: int | None = None) -> np.ndarray:
             data = scipy.io.loadmat(path)
             if "ri" not in data:
                 raise InputError(f"target: '{path}' has no variable 'ri' (3 x N landing points)")
+            if dict((n, c) for n, _, c in scipy.io.whosmat(path)).get("ri") == "logical":
+                raise InputError(f"target: '{path}' holds 'ri' as logical values, not numbers")
             points = _from_3xn(real_points(data["ri"], source=path), path)
         elif suffix == ".npz":
             if not zipfile.is_zipfile(path):
@@ -166,35 +169,50 @@ def checked_target(points: Any, count: int | None = None,
 
 
 def _subject(source: str | Path | None, name: str = "target") -> tuple[str, str]:
-    """"target: 'path' holds ..." for a file, "target: the points hold ..." for an array."""
+    """The message's subject and verb: "target: 'path'" and "holds" for a file, "target:
+    the points" and "hold" for an array (``name`` in place of "target")."""
     return (f"{name}: '{source}'", "holds") if source else (f"{name}: the points", "hold")
 
 
-def real_points(values: Any, name: str = "target",
-                source: str | Path | None = None) -> np.ndarray:
-    """``values`` as a float64 array, refused in one line if they are complex, boolean or
-    not numbers (an array of Python objects is taken if every one is a real number).
+def real_points(values: Any, name: str = "target", source: str | Path | None = None,
+                layout: str = "N x 3") -> np.ndarray:
+    """``values`` as a float64 array, or one line naming what is wrong.
 
     Parameters
     ----------
     values : array_like
-        Coordinates, m.
+        Coordinates, m. An array of Python objects is taken if every one is a real
+        number (not a bool).
     name : str
         What they are, for the message ("target", "generated").
     source : str or Path, optional
         The file they came from, for the message.
+    layout : str
+        The shape they should have, for the message of a ragged list.
+
+    Returns
+    -------
+    ndarray of float64, the shape of ``values``
+
+    Raises
+    ------
+    InputError
+        Rows of different lengths, masked entries, complex, boolean or other values that
+        are not real numbers.
     """
     subject, holds = _subject(source, name)
+    if np.ma.is_masked(values):
+        raise InputError(f"{subject} {holds} masked entries; give every coordinate")
     try:
         array = np.asarray(values)
     except ValueError:  # a ragged list
-        raise InputError(f"{subject} must be N x 3 numbers (x, y, z of each droplet), not "
-                         "rows of different lengths") from None
+        raise InputError(f"{subject} must be {layout} numbers (x, y, z of each droplet), "
+                         "not rows of different lengths") from None
     if array.dtype.kind == "O":
-        try:
-            array = array.astype(float)
-        except (TypeError, ValueError):
-            raise InputError(f"{subject} {holds} object values, not numbers") from None
+        if not all(isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
+                   for v in array.flat):
+            raise InputError(f"{subject} {holds} object values, not numbers")
+        array = array.astype(float)
     if np.iscomplexobj(array):
         raise InputError(f"{subject} {holds} complex numbers; landing points are real")
     if array.dtype.kind not in "iuf":

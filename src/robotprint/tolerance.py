@@ -10,6 +10,7 @@ landing deviation in m).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from types import SimpleNamespace
@@ -17,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from robotprint.design.cost import cost
+from robotprint.design.cost import pi_denominator, scaled_miss
 from robotprint.errors import InputError
 from robotprint.forward import integrate_droplets
 from robotprint.integrate.status import FAILED, LANDED
@@ -152,7 +153,11 @@ def tolerance_study(scenario: Any, samples: int = 40, angle_noise: float = 0.01,
         landed = (out.status == LANDED).reshape(samples + 1, n)
         inside = landed & (np.abs(landing[..., 0]) <= half) & (np.abs(landing[..., 2]) <= half)
         nominal = landing[0]
-        study.pi[setting] = cost(landing[1:], nominal)
+        denominator = pi_denominator(nominal)
+        if not 0.0 < denominator < math.inf:
+            raise InputError("scenario: the unperturbed print's droplets all end at the "
+                             "origin (or too far out), so Pi against it is undefined")
+        study.pi[setting] = scaled_miss(landing[1:], nominal, denominator)
         study.deviation[setting] = np.sqrt(np.mean(np.sum((landing[1:] - nominal) ** 2, -1), -1))
         study.on_bed[setting] = inside[1:].mean(axis=1)
         study.nominal_on_bed[setting] = float(inside[0].mean())

@@ -32,10 +32,11 @@ def cost(generated: Any, target: Any) -> np.ndarray | float:
         are not real numbers or not of shape (..., N, 3).
     """
     target = checked_target(target)
-    generated = real_points(generated, "generated")
+    generated = real_points(generated, "generated", layout="(..., N, 3)")
     if generated.ndim < 2 or generated.shape[-2:] != target.shape:
-        raise InputError(f"generated: the landing points must be (..., {target.shape[0]}, "
-                         f"3) to match the target's {target.shape[0]} points, got shape "
+        count = target.shape[0]
+        raise InputError(f"generated: the landing points must be (..., {count}, 3) to match "
+                         f"the target's {count} point{'s' if count > 1 else ''}, got shape "
                          f"{generated.shape}")
     return scaled_miss(generated, target, pi_denominator(target))
 

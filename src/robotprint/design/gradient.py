@@ -214,9 +214,8 @@ def _one_start(derivatives: Derivatives, problem: Problem, space: DesignSpace, s
     seen = {"count": 0, "iteration": 0, "best": np.inf, "x": np.array(x0, dtype=float),
             "first": np.nan}
 
-    def objective(u: np.ndarray) -> tuple[float, np.ndarray]:
-        x = lower + width * np.clip(u, 0.0, 1.0)
-        pi, value, gradient = derivatives.cost_gradient(x, settings.objective)
+    def note(x: np.ndarray, pi: float, value: float) -> None:
+        """One evaluation into ``seen`` and the history; raises _Reached at the tolerance."""
         seen["count"] += 1
         if seen["count"] == 1:
             seen["first"] = pi
@@ -231,6 +230,11 @@ def _one_start(derivatives: Derivatives, problem: Problem, space: DesignSpace, s
             on_evaluation(evaluations + seen["count"], overall)
         if pi < settings.tolerance:
             raise _Reached
+
+    def objective(u: np.ndarray) -> tuple[float, np.ndarray]:
+        x = lower + width * np.clip(u, 0.0, 1.0)
+        pi, value, gradient = derivatives.cost_gradient(x, settings.objective)
+        note(x, pi, value)
         if not (np.isfinite(value) and np.all(np.isfinite(gradient))):
             return 1e300, np.zeros_like(u)
         return value, gradient * width
@@ -247,8 +251,7 @@ def _one_start(derivatives: Derivatives, problem: Problem, space: DesignSpace, s
             if limit is not None:
                 raise InputError("gradient.method: least_squares keeps only the bounds; a "
                                  "total-charge limit needs lbfgsb (which then runs SLSQP)")
-            message = _least_squares(derivatives, problem, space, settings, u0, seen, history,
-                                     evaluations, best, begun, index, on_evaluation)
+            message = _least_squares(derivatives, problem, space, settings, u0, seen, note)
         elif limit is None:
             found = minimize(objective, u0, jac=True, method="L-BFGS-B", bounds=bounds,
                              callback=iterated,
@@ -272,11 +275,10 @@ def _one_start(derivatives: Derivatives, problem: Problem, space: DesignSpace, s
 
 def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpace,
                    settings: Any, u0: np.ndarray, seen: dict[str, Any],
-                   history: dict[str, list[float]], evaluations: int, best: float,
-                   begun: float, index: int,
-                   on_evaluation: Callable[[int, float], None] | None) -> str:
+                   note: Callable[[np.ndarray, float, float], None]) -> str:
     """Bounded least squares on the residuals with their exact Jacobian; each design's
-    residuals and Jacobian come from one kernel call.
+    residuals and Jacobian come from one kernel call. Each evaluation is an iteration;
+    ``note(design, pi, squares)`` records it (see :func:`_one_start`).
 
     The solver is the refinement's Levenberg-Marquardt iteration
     (:func:`robotprint.design.refine.bounded_least_squares`), not SciPy's
@@ -298,24 +300,10 @@ def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpac
         problem.evaluations += 1
         landing = found.landing[0]
         miss = landing - target
-        pi = scaled_miss(landing, target, total)
-        seen["count"] += 1
-        seen["iteration"] = seen["count"] - 1
-        if seen["count"] == 1:
-            seen["first"] = pi
-        if pi < seen["best"]:
-            seen["best"], seen["x"] = pi, x
-        overall = min(best, seen["best"])
-        for column, entry in zip(GRADIENT_COLUMNS, (
-                evaluations + seen["count"], index, seen["iteration"], pi, overall,
-                float(np.sum((scale * miss) ** 2)), time.perf_counter() - begun), strict=True):
-            history[column].append(entry)
-        if on_evaluation is not None:
-            on_evaluation(evaluations + seen["count"], overall)
         last.update(u=np.array(u), residuals=scale * miss.ravel(),
                     jacobian=scale * found.jacobian[0].reshape(-1, space.size) * width)
-        if pi < settings.tolerance:
-            raise _Reached
+        seen["iteration"] = seen["count"]
+        note(x, scaled_miss(landing, target, total), float(np.sum((scale * miss) ** 2)))
 
     def residuals(u: np.ndarray) -> np.ndarray:
         evaluate(u)
@@ -500,7 +488,7 @@ class Subspace(Problem):
         full = problem.space
         self.space = DesignSpace(tuple(full.names[i] for i in self.columns),
                                  full.lower[self.columns], full.upper[self.columns])
-        self.target = problem.target
+        self.target, self.denominator = problem.target, problem.denominator
         self.design = problem.design
         self.last_pruned = np.zeros(0, dtype=bool)
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from robotprint.design.cost import cost
+from robotprint.design.cost import scaled_miss
 from robotprint.design.problem import Problem
 
 #: The finite-difference step, as a fraction of the search box, when none is given
@@ -286,13 +286,13 @@ def refine(problem: Problem, starts: np.ndarray, max_evaluations: int = 400,
                                    DEFAULT_DIFF_STEP if diff_step is None else diff_step)
     for x0 in np.atleast_2d(starts):
         before = problem.evaluations
-        c0 = cost(problem.landing(x0), problem.target)
+        c0 = scaled_miss(problem.landing(x0), problem.target, problem.denominator)
         x, c1 = x0, c0
         if np.isfinite(c0):
             u, _, _ = bounded_least_squares(residuals, jacobian,
                                             (x0 - space.lower) / space.width, max_evaluations)
             fitted = design_of(u)
-            c1 = cost(problem.landing(fitted), problem.target)
+            c1 = scaled_miss(problem.landing(fitted), problem.target, problem.denominator)
             x = fitted if c1 < c0 else x0
         records.append(Refinement(start=x0.copy(), design=np.array(x, dtype=float),
                                   cost_before=float(c0), cost_after=float(min(c0, c1)),
@@ -317,7 +317,7 @@ def polish(problem: Problem, start: np.ndarray, max_evaluations: int = 1000,
     """
     space = problem.space
     before = problem.evaluations
-    c0 = cost(problem.landing(start), problem.target)
+    c0 = scaled_miss(problem.landing(start), problem.target, problem.denominator)
     unit = (np.asarray(start) - space.lower) / space.width
     import cma  # here, not at the top: importing it takes about a second
 
