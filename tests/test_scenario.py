@@ -208,6 +208,20 @@ def test_replace_sets_fields_by_section_and_validates(assignment):
         assignment.replace(arm={"rates": (1.0, float("nan"), 3.0)})
 
 
+def test_a_misspelled_override_names_the_nearest_section_or_key(assignment):
+    """Before the last part of the key too (they said only "unknown key 'rate'")."""
+    for override, words in (
+            ("arm.rate[2]=12", "arm.rate[2]: unknown key; did you mean rates? (keys: base, "
+                               "link_lengths, initial_angles, rates)"),
+            ("phyics.drag='off'", "phyics.drag: unknown section; did you mean physics? "
+                                  "(sections: name, description, arm,"),
+            ("arms=1", "arms: unknown section; did you mean arm?")):
+        with pytest.raises(rp.InputError, match=re.escape(words)):
+            assignment.with_overrides([override])
+    with pytest.raises(rp.InputError, match=re.escape("robot: unknown section (sections:")):
+        assignment.replace(robot={"rates": (1, 2, 3)})
+
+
 def test_an_override_must_name_a_field_not_a_section(assignment):
     with pytest.raises(rp.InputError, match="arm: names a whole section"):
         assignment.with_overrides(["arm={rates=[1,2,3]}"])

@@ -19,7 +19,8 @@ import tomllib
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_origin
+from types import UnionType
+from typing import Annotated, Any, Literal, NamedTuple, Union, get_args, get_origin
 
 import numpy as np
 from pydantic import (
@@ -573,8 +574,8 @@ class Scenario(_Section):
         for section, value in sections.items():
             info = type(self).model_fields.get(section)
             if info is None:
-                raise InputError(f"{section}: unknown section (sections: "
-                                 f"{', '.join(type(self).model_fields)})")
+                raise InputError(unknown_key(section, section,
+                                             list(type(self).model_fields), "section"))
             model = info.annotation
             if not (isinstance(model, type) and issubclass(model, _Section)):
                 data[section] = _lists(value)
@@ -821,8 +822,9 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
     errors = exc.errors()
     err = errors[0]
     # of the members of a union (a number or a table), report the one that got deepest
+    # (a key it does not know before one it misses: "bound" says more than "bounds")
     same = [e for e in errors if e["loc"][:2] == err["loc"][:2]]
-    err = max(same, key=lambda e: len(e["loc"]))
+    err = max(same, key=lambda e: (len(e["loc"]), e["type"] == "extra_forbidden"))
     loc, info = _locate(err["loc"], model)
     kind, msg = err["type"], err["msg"]
     if kind == "extra_forbidden":
@@ -872,48 +874,78 @@ def _locate(loc: tuple[Any, ...], model: type[BaseModel] | None) -> tuple[str, s
         if isinstance(p, int):
             parts[-1:] = [f"{parts[-1]}[{p}]"] if parts else [f"[{p}]"]
             continue
-        if current is dict:  # a key of a table such as a design's [parameters]
+        if isinstance(current, _Entries):  # a key of a table such as a design's [parameters]
             parts.append(str(p))
-            current = None
+            current = current.value
+            continue
+        member = _union_member(current, p)
+        if member is not None:  # pydantic's tag of the union member that was tried
+            current = member
             continue
         fields = getattr(current, "model_fields", None)
         if fields is not None and p in fields:
             parts.append(str(p))
-            annotation = fields[p].annotation
             description = fields[p].description
-            if get_origin(annotation) is dict:
-                current = dict
-            else:
-                current = annotation if isinstance(annotation, type) else None
+            current = _inner(fields[p].annotation)
         elif (model is None or fields is not None) and _is_name(p):
             parts.append(str(p))  # an unknown key, or no model to tell tags from names
             current = None
     return ".".join(parts), description
 
 
-def unknown_key(path: str, key: str, keys: list[str]) -> str:
-    """One line for an unknown ``key`` at ``path``: the table's ``keys`` and the nearest."""
+def unknown_key(path: str, key: str, keys: list[str], what: str = "key") -> str:
+    """One line for an unknown ``key`` at ``path``: the table's ``keys`` and the nearest
+    (``what``: "key", or "section" for the top level)."""
     if not keys:
-        return f"{path}: unknown key"
+        return f"{path}: unknown {what}"
     close = difflib.get_close_matches(key, keys, n=1)
     hint = f"; did you mean {close[0]}?" if close else ""
-    return f"{path}: unknown key{hint} (keys: {', '.join(keys)})"
+    return f"{path}: unknown {what}{hint} ({what}s: {', '.join(keys)})"
 
 
 def _keys_beside(loc: tuple[Any, ...], model: type[BaseModel] | None) -> list[str]:
     """The field names of the table that holds the last part of ``loc`` ([] if unknown)."""
     current: Any = model
     for p in loc[:-1]:
+        if isinstance(current, _Entries):
+            current = current.value
+            continue
+        member = _union_member(current, p)
+        if member is not None:
+            current = member
+            continue
         fields = getattr(current, "model_fields", None)
         if fields is not None and p in fields:
-            annotation = fields[p].annotation
-            current = annotation if isinstance(annotation, type) else None
+            current = _inner(fields[p].annotation)
         elif isinstance(p, int) or not _is_name(p) or fields is None:
             continue  # an index, or pydantic's tag of a union member
         else:
             return []
     fields = getattr(current, "model_fields", None)
     return list(fields) if fields else []
+
+
+class _Entries(NamedTuple):
+    """A table of free keys (``dict[str, value]``), such as a design's [parameters]."""
+
+    value: Any  # the annotation of its entries
+
+
+def _inner(annotation: Any) -> Any:
+    """What an error location's next part lies in: a model, a union, a table of entries."""
+    if get_origin(annotation) is dict:
+        return _Entries(get_args(annotation)[1])
+    if isinstance(annotation, type) or get_origin(annotation) in (Union, UnionType):
+        return annotation
+    return None
+
+
+def _union_member(current: Any, tag: Any) -> type[BaseModel] | None:
+    """The model of a union that pydantic's location part ``tag`` names, if any."""
+    if get_origin(current) not in (Union, UnionType):
+        return None
+    return next((m for m in get_args(current) if getattr(m, "__name__", None) == tag
+                 and hasattr(m, "model_fields")), None)
 
 
 def _is_name(part: Any) -> bool:
@@ -1001,7 +1033,7 @@ def set_path(data: dict[str, Any], key: str, value: Any) -> None:
                 raise InputError(f"{key}: '{token}' is not a table")
             if last:
                 if token not in target and pos == 0:
-                    raise InputError(f"{key}: unknown section")
+                    raise InputError(unknown_key(key, token, list(target), "section"))
                 if isinstance(target.get(token), dict):
                     example = next(iter(target[token]), "key")
                     raise InputError(
@@ -1010,9 +1042,8 @@ def set_path(data: dict[str, Any], key: str, value: Any) -> None:
                 target[token] = value
             else:
                 if token not in target:
-                    if pos == 0:
-                        raise InputError(f"{key}: unknown section '{token}'")
-                    raise InputError(f"{key}: unknown key '{token}'")
+                    raise InputError(unknown_key(key, token, list(target),
+                                                 "section" if pos == 0 else "key"))
                 target = target[token]
 
 
