@@ -259,6 +259,8 @@ CASES = [
     # ---- target ---------------------------------------------------------------------------
     (["target", "assignment", "--out", "targetdir.mat"], "is a folder"),
     (["target", "assignment", "--out", "t.txt"], ".mat, .npz or .csv"),
+    (["target", "course", "--out", "target.npz"], "--out: 'target.npz' exists; give "
+                                                  "another file name, or --force"),
     (["target", "assignment", "--out", "a-file/t.mat"], "which is a file"),
     (["target", "course", "--out", "t.mat", "--set", "arm.rates[0]=1"], "--set"),
     (["target", "course", "--out", "t.mat", "--model", "full"], "--model"),
@@ -330,6 +332,12 @@ DESIGN_CASES = [
     (BASE + "[refine]\nmax_evaluations = 1e12\n", "refine.max_evaluations"),
     (BASE + "[objective]\nmodel = 'exact'\n", "objective.model"),
     ("colour = 'red'\n" + BASE, "colour: unknown key"),
+    # inside a table parameter: the key it does not know, and the key a limit is wrong in
+    ('[objective]\nmodel = "full"\n[parameters]\n"bed.pixel_charge" = {bound = [-3e-4, 0.0]}\n',
+     "parameters.bed.pixel_charge.bound: unknown key; did you mean bounds? (keys: bounds, "
+     "start, total)"),
+    ('[objective]\nmodel = "full"\n[parameters]\n"bed.pixel_charge" = {bounds = [-3e-4, 0.0], '
+     'total = -1}\n', "parameters.bed.pixel_charge.total: must be greater than 0 (got -1)"),
     (BASE + "set = ['numerics.duration = inf']\n", "numerics.duration"),
     ('[objective]\nmodel = "full"\n[parameters]\n"arm.rates[2]" = [8.0, 12.0]\n'
      '[ga]\npopulation = 100000\nparents = 10\n', "numerics.max_memory"),

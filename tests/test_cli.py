@@ -202,6 +202,13 @@ def test_target_course_writes_the_course_file(tmp_path):
     from robotprint.io import read_target_meta
 
     assert read_target_meta(out)["model"] == "freefall"
+    # a second run does not replace the file (it may be the course's own) without --force
+    out.write_bytes(b"the student's copy")
+    again = run("target", "course", "--out", str(out))
+    assert again.returncode == 2 and "--force" in again.stderr
+    assert out.read_bytes() == b"the student's copy"
+    assert run("target", "course", "--out", str(out), "--force").returncode == 0
+    ri = scipy.io.loadmat(out)["ri"]
     if not COURSE_FILE.is_file():
         pytest.skip(f"the course's file is not at {COURSE_FILE}")
     course = scipy.io.loadmat(COURSE_FILE)["ri"]

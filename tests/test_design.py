@@ -114,6 +114,21 @@ def test_the_course_file_was_made_by_5pi_5pi_2pi_minus_pi(course_target):
     assert cost(problem.landing(x), course_target) < 1e-13
 
 
+def test_a_resumed_runs_rate_counts_its_own_designs(tmp_path):
+    """A GA resumed for one more generation evaluates population - parents designs; its
+    designs/s is those over its own time (it counted every generation's)."""
+    design = load_design("part2").with_settings(
+        ga={"population": 20, "parents": 4, "children": 4, "generations": 2, "tolerance": 0.0},
+        refine={"enabled": False})
+    target = freefall_landing(design.scenario)
+    first = rp.optimize(design, target, seed=0, out=tmp_path)
+    assert first.designs_per_second * first.wall_time == pytest.approx(first.evaluations)
+    longer = design.with_settings(ga={"generations": 3})
+    again = rp.optimize(longer, target, seed=0, out=tmp_path, resume=True)
+    assert again.evaluations == first.evaluations + 16
+    assert again.designs_per_second * again.wall_time == pytest.approx(16)
+
+
 def test_part2_on_the_course_file_reaches_pi_below_1e_6(course_file, tmp_path):
     result = rp.optimize("part2", course_file, seed=7, out=tmp_path)
     assert result.cost < 1e-6
@@ -444,11 +459,14 @@ def test_a_finished_run_resumed_with_more_generations_goes_on_as_one_run(tmp_pat
     optimize("whole", "--generations", "10")
     optimize("parts", "--generations", "6")
     said = optimize("parts", "--generations", "6", "--resume")
-    assert "the GA had ended" in said.splitlines()[0]
+    assert "the GA had ended (give more --generations to go on)" in said.splitlines()[0]
     said = optimize("parts", "--generations", "10", "--resume")
     assert "continuing with generation 7" in said.splitlines()[0]
     assert json.loads((tmp_path / "parts" / "best.json").read_text()) == json.loads(
         (tmp_path / "whole" / "best.json").read_text())
+    # one that had ended on its tolerance asks for a lower one, not more generations
+    said = optimize("parts", "--generations", "20", "--tol", "1", "--resume")
+    assert "the GA had ended below --tol (give a lower --tol to go on)" in said.splitlines()[0]
 
 
 def test_a_design_on_a_bound_that_prints_the_target_exactly_is_not_doubted():

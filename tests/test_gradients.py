@@ -258,6 +258,9 @@ def test_the_hybrid_searches_the_scalars_then_the_gradient_all(tmp_path):
     again = rp.optimize(design, _made_by(design, truth), optimizer="hybrid", seed=1, out=out,
                         resume=True)
     assert again.cost == result.cost
+    # its rate counts this call's designs (none), not the checkpoint's
+    assert result.designs_per_second * result.wall_time == pytest.approx(result.evaluations)
+    assert again.evaluations == result.evaluations and again.designs_per_second == 0.0
     manifest = (out / "manifest.json").read_text()
     held = json.loads((out / "checkpoint.json").read_text())
     first = held["first_stage"]
@@ -445,6 +448,7 @@ def test_the_command_line_shapes_a_target_and_runs_the_gradient(tmp_path):
                   "--out", str(out), "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert "2 of 2 gradient starts done" in resumed.stdout
+    assert "every start had ended: the results are written again" in resumed.stdout
     assert json.loads((out / "best.json").read_text()) == best
     bad = run("target", "assignment", *over, "--shape", "star", "--out", str(tmp_path / "x.npz"))
     assert bad.returncode == 2 and "--shape: 'star' is not square | circle" in bad.stderr

@@ -32,6 +32,8 @@ def test_report_files_and_numbers(quick_report):
     # a quick run says so, at the top and on the terminal
     assert "Quick run" in md.split("##")[0]
     assert "reduced budgets" in (quick_report / "stdout.txt").read_text()
+    # and its design search tells what it ran: no polish after the GA
+    assert "no refinement after it (a quick run)" in md and "polished by" not in md
     # landing temperatures in words, with a table and a figure, Part 1 and section 2
     for what in ("the worked example", "Part 1"):
         assert f"### Landing temperatures ({what}" in md

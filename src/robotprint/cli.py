@@ -306,11 +306,16 @@ def target(
         metavar="NAME", help="square | circle: every loop of the print moved onto a square "
         "(or a circle) of the same area about the same centre, a pattern the arm alone "
         "cannot print (full model)")] = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="replace the file --out names if it exists")] = False,
 ) -> None:
     """Write a target pattern from a known design (the landing points in release order)."""
     from robotprint import io
 
     try:
+        if out.is_file() and not force:
+            raise InputError(f"--out: '{out}' exists; give another file name, or --force to "
+                             "replace it")
         if scenario == "course":
             if overrides:
                 raise InputError("--set: the course target is fixed (the design that made the "
@@ -454,12 +459,15 @@ def optimize(
         return
     if state is not None:
         ga = loaded.spec.ga
-        done = state.generation >= ga.generations or state.costs[0] < ga.tolerance
+        if state.costs[0] < ga.tolerance:
+            then = "the GA had ended below --tol (give a lower --tol to go on)"
+        elif state.generation >= ga.generations:
+            then = "the GA had ended (give more --generations to go on)"
+        else:
+            then = f"continuing with generation {state.generation + 1}"
         typer.echo(f"resuming from {checkpoint}: generation {state.generation} of "
                    f"{ga.generations} done ({state.evaluations} evaluations, best "
-                   f"Pi {state.costs[0]:.3e}); "
-                   + ("the GA had ended (give more --generations or a lower --tol to go on)"
-                      if done else f"continuing with generation {state.generation + 1}"))
+                   f"Pi {state.costs[0]:.3e}); {then}")
     if resuming is not None:
         typer.echo(resuming)
 

@@ -285,15 +285,17 @@ def _section_ga(report: Report, context: dict) -> None:
     ga = design.spec.ga
     report.heading("2. The design search: the GA on the worked example's full model")
     made_by = ", ".join(f"{k} = {v:g}" for k, v in TRUTH_EXAMPLE.items())
+    refine = design.spec.refine
+    then = (f"then the best design is polished by {refine.method} ({refine.rounds} "
+            f"round(s) of at most {refine.max_evaluations} evaluations)" if refine.enabled
+            else "no refinement after it (a quick run)")
     report.text(
         f"Target: the pattern of the design that made the deposition above ({made_by}), "
         f"with the `{design.scenario.numerics.scheme}` scheme. GA: {ga.population} strings, "
         f"{ga.parents} parents, {ga.child_count} children, "
         f"{ga.population - ga.parents - ga.child_count} new per generation, "
         f"{ga.generations} generations, restart every {ga.restart_every}, Phi in "
-        f"{list(ga.mating_range)}; then the best design is polished by "
-        f"{design.spec.refine.method} ({design.spec.refine.rounds} round(s) of at most "
-        f"{design.spec.refine.max_evaluations} evaluations). Best Pi = "
+        f"{list(ga.mating_range)}; {then}. Best Pi = "
         f"{result.cost:.3g} (GA alone {result.cost_before_refinement:.3g}) after "
         f"{result.evaluations} evaluations in {result.wall_time:.1f} s.")
     fig = plots.top_four(result.history, result.top_history,

@@ -472,9 +472,11 @@ def describe_checkpoint(path: str | Path, digest: str, design: Design, optimizer
         starts = hybrid_starts(design, first)
     state = read_gradient_checkpoint(path, digest, space.size, starts, words)
     best = min((s.cost_after for s in state.done), default=np.inf)
-    return (f"resuming from {path}: {len(state.done)} of {state.starts.shape[0]} gradient "
-            f"starts done ({state.evaluations} evaluations, best Pi {best:.3e}); continuing "
-            f"with start {len(state.done) + 1}")
+    count = state.starts.shape[0]
+    then = (f"continuing with start {len(state.done) + 1}" if len(state.done) < count
+            else "every start had ended: the results are written again")
+    return (f"resuming from {path}: {len(state.done)} of {count} gradient starts done "
+            f"({state.evaluations} evaluations, best Pi {best:.3e}); {then}")
 
 
 # ---- the hybrid -------------------------------------------------------------------------------

@@ -80,8 +80,16 @@ class OptimizeResult:
         Per generation (GA only): see :data:`robotprint.design.ga.HISTORY_COLUMNS`.
     refinements : list of Refinement
     evaluations : int
-        Designs evaluated, each evaluation of the cost with its gradient counted once.
+        Designs evaluated, each evaluation of the cost with its gradient counted once
+        (with a resumed run's, those before it).
     problem : Problem
+    top_history : ndarray or None
+        The GA's top four costs per generation.
+    wall_time : float, s
+        This call's time.
+    designs_per_second : float
+        The designs this call evaluated (not a resumed run's earlier ones) per second of
+        ``wall_time``.
     gradient : robotprint.design.gradient.GradientResult or None
         The gradient optimizer's starts and history (``gradient`` and ``hybrid``).
     cost_relaxed : float or None
@@ -403,6 +411,7 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
     top_history = None
     gradient = None
     trace: dict[str, np.ndarray] = {}
+    resumed = 0
     if optimizer == "ga":
         total = settings.population + (settings.generations - 1) * (
             settings.population - settings.parents)
@@ -420,7 +429,8 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
             bar.close()
         population, costs = result.population, result.costs
         history, top_history = result.history, result.top_history
-        problem.evaluations = result.evaluations  # includes those before a resume
+        resumed = result.evaluations - problem.evaluations  # done before a resume
+        problem.evaluations = result.evaluations
     elif optimizer in ("gradient", "hybrid"):
         gradient = _run_gradient(problem, design, seed, folder, resume, digest, optimizer,
                                  progress)
@@ -428,7 +438,9 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
         first = gradient.first_stage or {}
         if first.get("history"):
             history = {k: np.asarray(v) for k, v in first["history"].items()}
-        problem.evaluations = gradient.evaluations + int(first.get("evaluations", 0))
+        total = gradient.evaluations + int(first.get("evaluations", 0))
+        resumed = total - problem.evaluations
+        problem.evaluations = total
     else:
         runner = run_cma if optimizer == "cma" else run_de
         found = runner(problem, seed, tolerance=settings.tolerance,
@@ -492,7 +504,8 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
                              top=top, history=history, refinements=refinements,
                              evaluations=problem.evaluations, problem=problem.problem,
                              top_history=top_history, wall_time=wall,
-                             designs_per_second=problem.evaluations / wall if wall > 0 else 0.0,
+                             designs_per_second=(problem.evaluations - resumed) / wall
+                             if wall > 0 else 0.0,
                              gradient=gradient, cost_relaxed=relaxed, trace=trace)
     outcome.warnings = design_warnings(design, outcome.design, target_meta,
                                        outcome.cost, points)
@@ -514,7 +527,10 @@ def _run_gradient(problem: Any, design: Design, seed: int, folder: Path | None,
     from robotprint.design.gradient import run_gradient, run_hybrid
 
     settings = design.spec.gradient
-    total = settings.starts * (settings.max_iterations + 1)
+    # least squares spends at most max_iterations evaluations a start; L-BFGS-B about
+    # one more (the start), or more when its line searches backtrack
+    total = settings.starts * (settings.max_iterations
+                               + (settings.method != "least_squares"))
     bar = Progress(total, optimizer, unit="evaluation", enabled=progress)
 
     def on_evaluation(count: int, best: float) -> None:
