@@ -452,6 +452,8 @@ def test_the_command_line_shapes_a_target_and_runs_the_gradient(tmp_path):
     assert json.loads((out / "best.json").read_text()) == best
     bad = run("target", "assignment", *over, "--shape", "star", "--out", str(tmp_path / "x.npz"))
     assert bad.returncode == 2 and "--shape: 'star' is not square | circle" in bad.stderr
+    with pytest.raises(rp.InputError, match=r"^shape: 'star' is not square \| circle$"):
+        rp.shaped_target(rp.load_scenario("example"), "star")  # Python's words, not --shape
 
 
 def test_derivatives_refuse_interacting_droplets_and_a_free_softening(tmp_path):

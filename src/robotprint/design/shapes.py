@@ -65,7 +65,7 @@ def shape_pattern(landing: np.ndarray, period: float, spacing: float,
     (N, 3) m, on y = 0
     """
     if shape not in SHAPES:
-        raise InputError(f"--shape: '{shape}' is not {' | '.join(SHAPES)}")
+        raise InputError(f"shape: '{shape}' is not {' | '.join(SHAPES)}")
     landing = np.asarray(landing, dtype=float)
     if landing.ndim != 2 or landing.shape[1] != 3 or landing.shape[0] < 3:
         raise InputError("target: a shaped target needs the landing points of at least 3 "
