@@ -551,7 +551,8 @@ def _large_bed(report: Report, context: dict) -> None:
         mean, spread = _ring_spread(res)
         rows.append([name, f"{mean:.4f}", f"{1e3 * spread:.2f}", f"{100 * res.on_bed.mean():.0f}"])
     direct = rp.simulate(sc.with_overrides({"numerics.field_solver": "direct"}))
-    fast = rp.simulate(sc.with_overrides({"numerics.field_solver": "fast"}))
+    first = rp.simulate(sc.with_overrides({"numerics.field_solver": "fast"}))
+    fast = rp.simulate(sc.with_overrides({"numerics.field_solver": "fast"}))  # tables built
     gap = np.linalg.norm(fast.landing_position - direct.landing_position, axis=1)
     report.heading("7. A large bed: 64 x 64 pixels")
     report.text(
@@ -574,7 +575,9 @@ def _large_bed(report: Report, context: dict) -> None:
     report.text(
         f"The field solvers on this bed ({sc.numerics.scheme}, {large.count} droplets): the "
         f"direct sum {direct.wall_time:.2f} s, the fast solver (`numerics.field_solver = "
-        f"\"fast\"`, degree {sc.numerics.field_degree}) {fast.wall_time:.2f} s; their landing "
+        f"\"fast\"`, degree {sc.numerics.field_degree}) {fast.wall_time:.2f} s (its first run "
+        f"{first.wall_time:.2f} s, which includes building its tables where this machine had "
+        "none cached); their landing "
         f"points differ by {gap.max():.1e} m at most (median {np.median(gap):.1e} m). With "
         f"only {on} pixels on, `auto` keeps the direct sum here; docs/benchmarks.md measures "
         "both solvers on beds of up to 200 x 200 pixels, all on.")
