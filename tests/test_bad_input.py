@@ -338,6 +338,9 @@ DESIGN_CASES = [
      "start, total)"),
     ('[objective]\nmodel = "full"\n[parameters]\n"bed.pixel_charge" = {bounds = [-3e-4, 0.0], '
      'total = -1}\n', "parameters.bed.pixel_charge.total: must be greater than 0 (got -1)"),
+    ('[objective]\nmodel = "full"\n[parameters]\nnumerics.dt = [1e-4, 1e-3]\n',
+     "parameters.numerics: a table of dt; write a parameter's name in quotes, "
+     '"numerics.dt" = ... (TOML reads an unquoted dotted name as a table)'),
     (BASE + "set = ['numerics.duration = inf']\n", "numerics.duration"),
     ('[objective]\nmodel = "full"\n[parameters]\n"arm.rates[2]" = [8.0, 12.0]\n'
      '[ga]\npopulation = 100000\nparents = 10\n', "numerics.max_memory"),

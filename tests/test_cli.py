@@ -208,6 +208,9 @@ def test_target_course_writes_the_course_file(tmp_path):
     assert again.returncode == 2 and "--force" in again.stderr
     assert out.read_bytes() == b"the student's copy"
     assert run("target", "course", "--out", str(out), "--force").returncode == 0
+    link = tmp_path / "link.mat"  # a link to nothing is there too
+    link.symlink_to(tmp_path / "nowhere.mat")
+    assert run("target", "course", "--out", str(link)).returncode == 2 and link.is_symlink()
     ri = scipy.io.loadmat(out)["ri"]
     if not COURSE_FILE.is_file():
         pytest.skip(f"the course's file is not at {COURSE_FILE}")

@@ -466,7 +466,10 @@ def test_a_finished_run_resumed_with_more_generations_goes_on_as_one_run(tmp_pat
         (tmp_path / "whole" / "best.json").read_text())
     # one that had ended on its tolerance asks for a lower one, not more generations
     said = optimize("parts", "--generations", "20", "--tol", "1", "--resume")
-    assert "the GA had ended below --tol (give a lower --tol to go on)" in said.splitlines()[0]
+    assert "the GA had ended (give a lower --tol to go on)" in said.splitlines()[0]
+    said = optimize("parts", "--generations", "10", "--tol", "1", "--resume")
+    assert "the GA had ended (give a lower --tol and more --generations to go on)" in \
+        said.splitlines()[0]
 
 
 def test_a_design_on_a_bound_that_prints_the_target_exactly_is_not_doubted():

@@ -211,11 +211,16 @@ def test_replace_sets_fields_by_section_and_validates(assignment):
 def test_a_misspelled_override_names_the_nearest_section_or_key(assignment):
     """Before the last part of the key too (they said only "unknown key 'rate'")."""
     for override, words in (
-            ("arm.rate[2]=12", "arm.rate[2]: unknown key; did you mean rates? (keys: base, "
-                               "link_lengths, initial_angles, rates)"),
-            ("phyics.drag='off'", "phyics.drag: unknown section; did you mean physics? "
-                                  "(sections: name, description, arm,"),
-            ("arms=1", "arms: unknown section; did you mean arm?")):
+            ("arm.rate[2]=12", "arm.rate[2]: unknown key 'rate'; did you mean rates? (keys: "
+                               "base, link_lengths, initial_angles, rates)"),
+            ("phyics.drag='off'", "phyics.drag: unknown section 'phyics'; did you mean "
+                                  "physics? (sections: name, description, arm,"),
+            ("arms=1", "arms: unknown section; did you mean arm?"),
+            # the table's keys are the model's, the unset ones too (the data leaves them out)
+            ("bed.patern.x=1", "bed.patern.x: unknown key 'patern'; did you mean pattern? "
+                               "(keys: size, pixels, pixel_charge, pattern, pixel_mask,"),
+            ("bed.pixel_mask[0][0]=false", "bed.pixel_mask[0][0]: bed.pixel_mask is not set, "
+                                           "so it has no entries to set; give it whole")):
         with pytest.raises(rp.InputError, match=re.escape(words)):
             assignment.with_overrides([override])
     with pytest.raises(rp.InputError, match=re.escape("robot: unknown section (sections:")):

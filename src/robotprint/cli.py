@@ -313,7 +313,8 @@ def target(
     from robotprint import io
 
     try:
-        if out.is_file() and not force:
+        io.check_target_path(out)
+        if (out.exists() or out.is_symlink()) and not force:
             raise InputError(f"--out: '{out}' exists; give another file name, or --force to "
                              "replace it")
         if scenario == "course":
@@ -338,7 +339,6 @@ def target(
                                  "drop --model freefall")
         if model == "freefall" and not sc.fields.gravity[1] < 0:
             raise InputError("fields.gravity: free fall needs a downward g_y < 0")
-        io.check_target_path(out)
         if model == "full":
             check_memory(sc)
     except InputError as exc:
@@ -459,10 +459,11 @@ def optimize(
         return
     if state is not None:
         ga = loaded.spec.ga
-        if state.costs[0] < ga.tolerance:
-            then = "the GA had ended below --tol (give a lower --tol to go on)"
-        elif state.generation >= ga.generations:
-            then = "the GA had ended (give more --generations to go on)"
+        below, spent = state.costs[0] < ga.tolerance, state.generation >= ga.generations
+        if below or spent:
+            asks = [*(["a lower --tol"] if below else []),
+                    *(["more --generations"] if spent else [])]
+            then = f"the GA had ended (give {' and '.join(asks)} to go on)"
         else:
             then = f"continuing with generation {state.generation + 1}"
         typer.echo(f"resuming from {checkpoint}: generation {state.generation} of "

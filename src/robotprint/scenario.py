@@ -893,14 +893,17 @@ def _locate(loc: tuple[Any, ...], model: type[BaseModel] | None) -> tuple[str, s
     return ".".join(parts), description
 
 
-def unknown_key(path: str, key: str, keys: list[str], what: str = "key") -> str:
+def unknown_key(path: str, key: str, keys: list[str], what: str = "key",
+                named: bool = False) -> str:
     """One line for an unknown ``key`` at ``path``: the table's ``keys`` and the nearest
-    (``what``: "key", or "section" for the top level)."""
+    (``what``: "key", or "section" for the top level; ``named``: quote ``key`` after the
+    words, where ``path`` goes on past it)."""
+    unknown = f"{path}: unknown {what}" + (f" '{key}'" if named else "")
     if not keys:
-        return f"{path}: unknown {what}"
+        return unknown
     close = difflib.get_close_matches(key, keys, n=1)
     hint = f"; did you mean {close[0]}?" if close else ""
-    return f"{path}: unknown {what}{hint} ({what}s: {', '.join(keys)})"
+    return f"{unknown}{hint} ({what}s: {', '.join(keys)})"
 
 
 def _keys_beside(loc: tuple[Any, ...], model: type[BaseModel] | None) -> list[str]:
@@ -1042,9 +1045,24 @@ def set_path(data: dict[str, Any], key: str, value: Any) -> None:
                 target[token] = value
             else:
                 if token not in target:
-                    raise InputError(unknown_key(key, token, list(target),
-                                                 "section" if pos == 0 else "key"))
+                    # the model's keys: the data leaves out fields that are unset (None)
+                    keys = (_keys_beside(tuple(tokens[:pos + 1]), Scenario) if pos
+                            else list(Scenario.model_fields))
+                    if token in keys:
+                        raise InputError(f"{key}: {_joined(tokens[:pos + 1])} is not set, so "
+                                         "it has no entries to set; give it whole, such as "
+                                         f"{_joined(tokens[:pos + 1])}=...")
+                    raise InputError(unknown_key(key, token, keys or list(target),
+                                                 "section" if pos == 0 else "key", True))
                 target = target[token]
+
+
+def _joined(tokens: list[str | int]) -> str:
+    """``["bed", "pixel_mask", 0]`` as ``bed.pixel_mask[0]``."""
+    text = ""
+    for token in tokens:
+        text += f"[{token}]" if isinstance(token, int) else (f".{token}" if text else token)
+    return text
 
 
 def _split_key(key: str) -> list[str | int]:

@@ -433,6 +433,15 @@ class Design:
 
 
 def _validate(data: dict[str, Any]) -> DesignFile:
+    parameters = data.get("parameters")
+    for name, value in (parameters.items() if isinstance(parameters, dict) else ()):
+        if (isinstance(value, dict) and value and "." not in name
+                and not set(value) & set(ArrayParameter.model_fields)):
+            # TOML reads an unquoted numerics.dt = [...] as a table numerics = {dt = [...]}
+            inner = next(iter(value))
+            raise InputError(f"design: parameters.{name}: a table of {', '.join(value)}; "
+                             f"write a parameter's name in quotes, \"{name}.{inner}\" = ... "
+                             "(TOML reads an unquoted dotted name as a table)")
     try:
         return DesignFile.model_validate(data)
     except ValidationError as exc:
