@@ -203,6 +203,7 @@ CASES = [
     (["simulate", "--out", "o"], "SCENARIO"),
     (["simulate", "assignment"], "--out"),
     (["show", "assignment", "--set", "numerics.duration=inf"], "numerics.duration"),
+    (["show", "part2", "--set", "numerics.duration=1"], "a design preset is shown as its file"),
     # ---- optimize -------------------------------------------------------------------------
     (OPT + ["--seed", "-1"], "--seed"),
     (OPT + ["--seed", str(2**40)], "--seed"),

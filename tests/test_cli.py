@@ -832,3 +832,60 @@ def test_a_missing_tool_is_not_called_a_write_failure(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert lines[-1] == (f"robotprint: error: cannot use '{tmp_path / 'no-ffmpeg'}': No such "
                          "file or directory")
+
+
+def test_show_prints_a_design_preset_that_loads_as_the_preset(tmp_path):
+    from robotprint.design.space import load_design
+
+    proc = run("show", "part2")
+    assert proc.returncode == 0, proc.stderr
+    copy = tmp_path / "mine.toml"
+    copy.write_text(proc.stdout)
+    preset, mine = load_design("part2"), load_design(copy)
+    assert mine.space.names == preset.space.names
+    np.testing.assert_array_equal(mine.space.lower, preset.space.lower)
+    np.testing.assert_array_equal(mine.space.upper, preset.space.upper)
+    assert mine.spec == preset.spec
+
+
+def test_a_set_of_a_free_parameter_is_named_where_no_optimizer_uses_its_value(tmp_path,
+                                                                               course_npz):
+    from robotprint.cli import _unused_overrides
+    from robotprint.design.space import load_design
+
+    sets = ["arm.rates[0]=15.5", "extrusion.velocity=[0, -3, 0]", "arm.rates[2]=6.5",
+            "numerics.dt=2e-3"]
+    design = load_design("part2", sets)
+    lines = _unused_overrides(design, sets, "ga", "part2")
+    assert len(lines) == 3  # numerics.dt is not a parameter of the design
+    assert lines[0].startswith("--set arm.rates[0]: the design searches arm.rates[0] in "
+                               "[15, 16]; --optimizer ga does not use the value given")
+    assert "extrusion.velocity[1] in [-3.5, -3]" in lines[1] and "its value for it" in lines[1]
+    assert all("robotprint show part2" in line for line in lines)
+    # the gradient optimizer's first start is the scenario's value of each scalar
+    assert _unused_overrides(design, sets, "gradient", "part2") == []
+    # a table starts from its design's start, whichever optimizer
+    square = load_design("bed-square", ["bed.pixel_charge=1e-6"])
+    for optimizer in ("ga", "gradient"):
+        (line,) = _unused_overrides(square, ["bed.pixel_charge=1e-6"], optimizer, "x.toml")
+        assert "bed.pixel_charge is a free parameter" in line and "start, -8e-05" in line
+        assert "robotprint show" not in line
+    proc = run("optimize", "part2", "--target", str(course_npz), *OPT_FAST, "--set",
+               "arm.rates[0]=15.5", "--out", str(tmp_path / "o"))
+    assert proc.returncode == 0, proc.stderr
+    assert [w for w in proc.stderr.splitlines() if "warning" in w] == [
+        f"robotprint: warning: {_unused_overrides(design, sets[:1], 'ga', 'part2')[0]}"]
+
+
+def test_the_best_line_gives_a_tables_range_not_its_every_entry(tmp_path):
+    from robotprint.cli import _best_values
+    from robotprint.design.space import load_design
+
+    space = load_design("bed-square").space
+    values = np.linspace(-2e-4, 3e-4, space.size)
+    line = _best_values(dict(zip(space.names, values, strict=True)), space, tmp_path)
+    assert line == (f"bed.pixel_charge: 100 entries from -0.0002 to 0.0003 (each in "
+                    f"{tmp_path / 'best.json'})")
+    space = load_design("part2").space
+    assert _best_values({n: 1.25 for n in space.names}, space, tmp_path) == ", ".join(
+        f"{n} = 1.25" for n in space.names)

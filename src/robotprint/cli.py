@@ -457,6 +457,8 @@ def optimize(
     except InputError as exc:
         _fail(str(exc))
         return
+    for line in _unused_overrides(loaded, overrides or [], optimizer, design):
+        _warn(line)
     if state is not None:
         ga = loaded.spec.ga
         below, spent = state.costs[0] < ga.tolerance, state.generation >= ga.generations
@@ -493,14 +495,65 @@ def optimize(
         return f"optimize stopped; {checkpoint} holds {held}; continue with: {command}"
 
     result = _work(task, folder, interrupted)
-    values = ", ".join(f"{k} = {v:.10g}" for k, v in result.design.items())
-    typer.echo(f"best: {values}")
+    typer.echo(f"best: {_best_values(result.design, loaded.space, out)}")
     typer.echo(f"cost Pi = {result.cost:.3e} "
                f"(before refinement {result.cost_before_refinement:.3e}); "
                f"{result.evaluations} evaluations in {result.wall_time:.2f} s "
                f"({result.designs_per_second:.0f} designs/s, {executor}); wrote {out}/")
     for line in result.warnings:
         _warn(line)
+
+
+def _best_values(design: dict[str, float], space: Any, out: Path) -> str:
+    """The best design for the console: each scalar's value; a table by its range, its
+    every entry being in best.json."""
+    from robotprint.design.space import element_names
+
+    tables = [spec.name for spec in space.arrays]
+    parts = []
+    for name, value in design.items():
+        table = next((t for t in tables if name.startswith(f"{t}[")), None)
+        if table is None:
+            parts.append(f"{name} = {value:.10g}")
+        elif name.endswith("[0][0]"):
+            entries = np.array([design[entry]
+                                for entry in element_names(table, space.array(table).n)])
+            parts.append(f"{table}: {entries.size} entries from {entries.min():.4g} to "
+                         f"{entries.max():.4g} (each in {out / 'best.json'})")
+    return ", ".join(parts)
+
+
+def _unused_overrides(design: Any, overrides: list[str], optimizer: str,
+                      name: str) -> list[str]:
+    """A warning for each ``--set`` of a free parameter whose value no optimizer uses:
+    a table's (a table starts from its ``start``) and, but for the gradient optimizer's
+    first start, a scalar's. ``name``: the design as given on the command line."""
+    from robotprint.design.space import free_parameters_overridden
+    from robotprint.scenario import design_names
+
+    space = design.space
+    tables = {spec.name: spec for spec in space.arrays}
+    where = "the design's [parameters]" + (f" (the preset's file: robotprint show {name})"
+                                  if name in design_names() else "")
+    lines = []
+    for key, names in free_parameters_overridden(space, overrides):
+        table = next((spec for t, spec in tables.items()
+                      if names[0] == t or names[0].startswith(f"{t}[")), None)
+        if table is not None:
+            lines.append(f"--set {key}: {table.name} is a free parameter of this design and "
+                         f"no optimizer uses the value given (the table starts from its "
+                         f"start, {table.start:g}); to hold it, take it out of {where}")
+            continue
+        if optimizer == "gradient":  # the gradient's first start is the scenario's value
+            continue
+        free = ", ".join(f"{n} in [{space.lower[space.names.index(n)]:g}, "
+                         f"{space.upper[space.names.index(n)]:g}]" for n in names)
+        what = ("the value given" if names == [key]
+                else f"its value for {'it' if len(names) == 1 else 'them'}")
+        lines.append(f"--set {key}: the design searches {free}; --optimizer {optimizer} "
+                     f"does not use {what} (the gradient optimizer starts from it); to "
+                     f"hold it, take it out of {where}")
+    return lines
 
 
 def _executor(executor: str | None, scheduler: str | None) -> str:
@@ -668,12 +721,19 @@ def presets() -> None:
 @app.command()
 def show(
     scenario: Annotated[str, typer.Argument(
-        metavar="SCENARIO", help="a preset name or a scenario TOML file")],
+        metavar="SCENARIO", help="a scenario preset or TOML file, or a design preset")],
     overrides: SetOption = None,
 ) -> None:
-    """Print the fully resolved scenario as TOML."""
+    """Print the fully resolved scenario as TOML, or a design preset's file."""
+    from robotprint.scenario import design_names, read_toml
 
     try:
+        if scenario in design_names() and not Path(scenario).exists():
+            if overrides:
+                raise InputError("--set: a design preset is shown as its file; to see its "
+                                 "scenario with --set, show the scenario it names")
+            typer.echo(read_toml(scenario, kind="design")[1].rstrip("\n"))
+            return
         typer.echo(load_scenario(scenario, overrides or []).to_toml())
     except InputError as exc:
         _fail(str(exc))

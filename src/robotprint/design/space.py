@@ -523,6 +523,37 @@ def _array_spec(name: str, value: ArrayParameter, spec: DesignFile, scenario: Sc
     return ArraySpec(name, n, first, float(start), value.total)
 
 
+def free_parameters_overridden(space: DesignSpace,
+                               overrides: list[str]) -> list[tuple[str, list[str]]]:
+    """The overrides that set free parameters of the design, and which.
+
+    An override names a parameter when its key is the parameter's name or a part of it
+    (``arm.rates`` names ``arm.rates[0]``; ``bed.pixel_charge`` every pixel's entry).
+
+    Parameters
+    ----------
+    space : DesignSpace
+    overrides : list of str
+        ``"section.key[i]=value"`` strings, as for ``--set``.
+
+    Returns
+    -------
+    list of (key, names)
+        Each such override's key and the parameters it sets, in the space's order.
+    """
+    from robotprint.scenario import _split_key, parse_override
+
+    found = []
+    for text in overrides:
+        key = parse_override(text)[0]
+        tokens = _split_key(key)
+        names = [name for name in space.names
+                 if _split_key(name)[:len(tokens)] == tokens]
+        if names:
+            found.append((key, names))
+    return found
+
+
 def _check_real_field(name: str, resolved: dict[str, Any]) -> None:
     """Refuse a free parameter that is not a real number (an integer, a flag, a table)."""
     from robotprint.scenario import _split_key
