@@ -7,6 +7,8 @@ labels are unreadable.
 
 from __future__ import annotations
 
+import dataclasses
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -221,3 +223,26 @@ def test_a_run_where_nothing_lands_says_so_rather_than_zeros(small):
     assert summary["mean_flight_time"] is None and summary["spread"] is None
     titles = [ax.get_title() for ax in plots.comparison(*runs).axes]
     assert all("none landed" in t for t in titles[:2])
+
+
+def test_the_comparison_and_the_deposit_charge_titles_say_what_the_panels_are(small):
+    runs = rp.simulate(small), rp.simulate(small, field=False)
+    titles = [ax.get_title() for ax in plots.comparison(*runs).axes[:2]]
+    assert titles[0].startswith("with the charged bed: ")
+    assert titles[1].startswith("without the charged bed: ")
+    fig = plots.comparison(*runs, ("with interactions", "without interactions"))
+    assert _texts_inside(fig) == []
+    titles = [ax.get_title() for ax in fig.axes[:2]]
+    assert titles[0].startswith("with interactions: ") and "charged bed" not in titles[0]
+    many = rp.simulate(small.with_overrides({"physics.deposition": "stack"}))
+    d = many.deposits
+    # the square drawn through the middle of the deposits (they lie at x = 0.29-0.30 m)
+    half = float(np.median(np.abs(d.position[d.landed, 0])))
+    many = dataclasses.replace(many, scenario=small.with_overrides({"bed.size": 2 * half}))
+    inside = d.landed & np.all(np.abs(d.position[:, [0, 2]]) <= half, axis=1)
+    assert 0 < inside.sum() < d.landed.sum()  # some deposits beside the square
+    fig = plots.deposit_charge(many, name="a test")
+    assert _texts_inside(fig) == []
+    title = fig.axes[0].get_title()
+    assert title == (f"a test: charge on the bed at the end\n{d.charge[d.landed].sum():.3g} C "
+                     f"in all, {d.charge[inside].sum():.3g} C inside the pixel square")

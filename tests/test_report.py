@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -37,8 +38,16 @@ def test_report_files_and_numbers(quick_report):
     # landing temperatures in words, with a table and a figure, Part 1 and section 2
     for what in ("the worked example", "Part 1"):
         assert f"### Landing temperatures ({what}" in md
-    assert md.count("the droplets reach the bed at") == 4
+    assert md.count("droplets that land reach the bed's plane at") == 4
     assert md.count("| min landing [K] |") == 2
+    # the erratum E5 row gives the droplets' outcomes (its reading fails every droplet)
+    (e5,) = [line for line in md.splitlines() if line.startswith("| E5:")]
+    assert re.search(r"outcomes: .* of 3000 \|$", e5)
+    assert ("no droplet lands" in e5) == (" landed" not in e5.split("outcomes:")[1])
+    # Part 2's best four say which came from the refinement
+    assert "| Pi | from |" in md and "| the refinement |" in md
+    # the bed's design gives its net charge, not the magnitudes' sum under that name
+    assert "the net charge is" in md and "the total charge is" not in md
     assert len(list((quick_report / "figures").glob("*landing-temperature.png"))) == 2
     # every caption says what the colours mean
     for line in md.splitlines():
@@ -118,3 +127,35 @@ def test_tolerance_cli(tmp_path):
                           "--samples", "1", "--out", str(tmp_path / "x")], capture_output=True,
                          text=True)
     assert bad.returncode == 2 and "--samples" in bad.stderr and not (tmp_path / "x").exists()
+
+
+def test_the_rayleigh_limit_is_the_hand_value():
+    from robotprint.report import rayleigh_limit
+
+    # 8 pi (8.854e-12 x 0.6 x (1e-3)^3)^(1/2) = 8 pi x 7.2886e-11 = 1.8318e-9 C, by hand
+    assert rayleigh_limit(1e-3) == pytest.approx(1.8318e-9, rel=1e-4)
+    # q_R goes as R^(3/2) and gamma^(1/2)
+    assert rayleigh_limit(4e-3, 2.4) == pytest.approx(8 * 2 * 1.8318e-9, rel=1e-4)
+
+
+def test_the_ring_spread_tells_a_circle_off_the_centre_from_a_blurred_one():
+    from types import SimpleNamespace
+
+    from robotprint.report import _ring_spread
+
+    angle = np.linspace(0, 2 * np.pi, 4000, endpoint=False)
+    circle = np.stack([0.01 + 0.1 * np.cos(angle), np.zeros_like(angle),
+                       0.1 * np.sin(angle)], axis=1)  # radius 0.1 m, 10 mm off the centre
+    result = SimpleNamespace(landing_position=circle, landed=np.ones(angle.size, bool))
+    mean, about_bed, about_own, off = _ring_spread(result)
+    # about the bed's centre r = sqrt(0.1^2 + 0.02 x 0.1 cos a + 0.01^2): mean 0.1 + 1/4
+    # x 0.01^2 / 0.1 to second order, RMS about it 0.01 / sqrt(2)
+    assert mean == pytest.approx(0.10025, rel=1e-4)
+    assert about_bed == pytest.approx(0.01 / np.sqrt(2), rel=2e-3)
+    assert about_own < 1e-12 and off == pytest.approx(0.01, rel=1e-9)
+    # the fitted circle, unlike the points' mean, stays put where droplets crowd on one side
+    crowded = np.concatenate([circle, circle[:1000]])
+    result = SimpleNamespace(landing_position=crowded, landed=np.ones(len(crowded), bool))
+    assert _ring_spread(result)[2] < 1e-12
+    assert _ring_spread(result)[3] == pytest.approx(0.01, rel=1e-9)
+

@@ -173,18 +173,20 @@ def toolpath(result: Result) -> Figure:
     return fig
 
 
-def comparison(with_field: Result, without_field: Result) -> Figure:
-    """The pattern with and without the charged bed, side by side; each panel fits its
-    own pattern (the axes are not shared: the two patterns differ in size)."""
+def comparison(with_field: Result, without_field: Result,
+               names: tuple[str, str] = ("with the charged bed", "without the charged bed"),
+               ) -> Figure:
+    """Two patterns side by side, by default with and without the charged bed; each panel
+    fits its own pattern (the axes are not shared: the two patterns differ in size).
+    ``names``: what each panel is, the start of its title."""
     fig = new_figure(figsize=(12.5, 6.2), layout="constrained")
     axes = fig.subplots(1, 2)
-    for ax, res, name in zip(axes, (with_field, without_field), ("with", "without"),
-                             strict=True):
+    for ax, res, name in zip(axes, (with_field, without_field), names, strict=True):
         s = res.summary()
         landed = ("none landed" if s["spread"] is None else
                   f"spread {s['spread']:.3f} m, mean flight time {s['mean_flight_time']:.3f} s")
         pattern(res, ax=ax, fit=True,
-                title=f"{name} the charged bed: {100 * s['on_bed_fraction']:.0f}% on the bed"
+                title=f"{name}: {100 * s['on_bed_fraction']:.0f}% on the bed"
                 f"\n{landed}")
     return fig
 
@@ -578,9 +580,11 @@ def layers(result: Result, count: int = 4) -> Figure:
     return fig
 
 
-def deposit_charge(result: Result, bins: int = 60) -> Figure:
+def deposit_charge(result: Result, bins: int = 60, name: str | None = None) -> Figure:
     """The deposited charge on the bed, top-down: the deposits' charge at the end of the
-    run per unit area of the bed, C/m^2, on a bins x bins grid over the deposits."""
+    run per unit area of the bed, C/m^2, on a bins x bins grid over the deposits; the
+    title gives the total, and the part inside the pixel square. ``name``: the run's, for
+    the title (default: its scenario's)."""
     d = _deposits(result)
     fig = new_figure(figsize=(6.0, 5.2), layout="constrained")
     ax = fig.add_subplot()
@@ -600,8 +604,11 @@ def deposit_charge(result: Result, bins: int = 60) -> Figure:
         ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("z [m]")
-    ax.set_title(f"{result.scenario.name}: charge on the bed at the end, "
-                 f"{d.charge[d.landed].sum():.3g} C in all", fontsize=9)
+    half = result.scenario.bed.size / 2
+    inside = d.landed & (np.abs(d.position[:, 0]) <= half) & (np.abs(d.position[:, 2]) <= half)
+    ax.set_title(f"{name or result.scenario.name}: charge on the bed at the end\n"
+                 f"{d.charge[d.landed].sum():.3g} C in all, {d.charge[inside].sum():.3g} C "
+                 "inside the pixel square", fontsize=9)
     return fig
 
 

@@ -39,6 +39,7 @@ import robotprint as rp
 from robotprint import atomic, plots
 from robotprint.animate import animate
 from robotprint.freefall import DERIVATION
+from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.progress import Progress
 from robotprint.tolerance import tolerance_study
 
@@ -202,6 +203,16 @@ def reproduce(out: str | Path, target: str | Path | None = None, quick: bool = F
 
 
 # ---- the worked example -------------------------------------------------------------------
+#: The surface tension the report's Rayleigh limits take, N/m (a molten metal's).
+RAYLEIGH_TENSION = 0.6
+
+
+def rayleigh_limit(radius: float, tension: float = RAYLEIGH_TENSION) -> float:
+    """The Rayleigh limit of a droplet, C: 8 pi (eps_0 gamma R^3)^(1/2), the charge beyond
+    which its own repulsion beats its surface tension ``tension`` (N/m); ``radius`` in m."""
+    return 8 * np.pi * np.sqrt(EPSILON_0 * tension * radius**3)
+
+
 def _section_example(report: Report, context: dict) -> None:
     sc = rp.load_scenario("example")
     record = sc.end_time() / 300
@@ -212,6 +223,8 @@ def _section_example(report: Report, context: dict) -> None:
     times = [0.0, T / 6, T / 3, T / 2, 2 * T / 3, T]
     report.heading("1. The worked example: deposition with and without the charged bed")
     a, b = with_field.summary(), without.summary()
+    charge = rp.droplet_properties(sc).charge
+    limit = rayleigh_limit(sc.droplet.radius)
     report.text(
         f"The worked example's printer ({sc.release_times().size} droplets over T = {T:g} s, dt = "
         f"{sc.numerics.dt:g} s, one droplet every {sc.numerics.release_interval} steps; the "
@@ -221,7 +234,11 @@ def _section_example(report: Report, context: dict) -> None:
         f"(spread {a['spread']:.3f} m, mean flight time {a['mean_flight_time']:.3f} s; the "
         "spread is the RMS distance of the landed droplets from their mean landing point); "
         f"without it {100 * b['on_bed_fraction']:.0f}% (spread {b['spread']:.3f} m, mean "
-        f"flight time {b['mean_flight_time']:.3f} s). Robot 400 K, bed 300 K.")
+        f"flight time {b['mean_flight_time']:.3f} s). Robot 400 K, bed 300 K. Each droplet "
+        f"carries {charge:.3g} C, the module's charge density taken as given: "
+        f"{abs(charge) / limit:.0f} times the Rayleigh limit of a droplet of its radius "
+        f"({limit:.2g} C for a surface tension of {RAYLEIGH_TENSION:g} N/m, a molten "
+        "metal's), beyond which a real droplet would break up.")
     report.figure(plots.snapshots(with_field, times, "WITH the charged bed: deposition, coloured "
                              "by temperature"), "fig2-4-with-field",
                   "Deposition at t = 0, T/6, T/3, T/2, 2T/3, T with the charged "
@@ -254,17 +271,24 @@ def _landing_temperatures(report: Report, results: list, names: list[str], what:
             words.append(f"{name[0].upper() + name[1:]}, no droplet lands")
             continue
         final = res.final_temperature[res.landed]
+        inside = res.on_bed[res.landed]
+        square = (f"; the {inside.sum()} inside the pixel square reach it at "
+                  f"{np.median(values[inside]):.1f} K (median) and end at "
+                  f"{final[inside].mean():.1f} K on average" if inside.any() and not inside.all()
+                  else "")
         words.append(
-            f"{name[0].upper() + name[1:]}, the droplets reach the bed at "
-            f"{np.median(values):.1f} K (median; "
+            f"{name[0].upper() + name[1:]}, the {values.size} droplets that land reach the "
+            f"bed's plane at {np.median(values):.1f} K (median; "
             f"{values.min():.1f} to {values.max():.1f} K), "
             f"{sc.droplet.initial_temperature - np.median(values):.1f} K below their release "
             f"temperature of {sc.droplet.initial_temperature:g} K, and by the end of the run "
             f"they have cooled on the {sc.bed.temperature:g} K bed to {final.mean():.1f} K "
-            "on average")
+            f"on average{square}")
     report.heading(f"Landing temperatures ({what})", 3)
-    report.text(". ".join(words) + ". The air is at "
-                f"{sc.air.temperature:g} K.")
+    report.text(". ".join(words) + ". The bed is the plane y = 0, its pixels' square or not: "
+                "a droplet landing beside the square cools into it as one landing on it. "
+                f"The air is at {sc.air.temperature:g} K. The table and the figure are of every "
+                "droplet that lands.")
     report.table(plots.TEMPERATURE_HEADER, plots.temperature_table(results, names))
     report.figure(plots.landing_temperatures(results, names), f"{tag}-landing-temperature",
                   f"Landing temperatures, {what}: each panel's colour is the temperature at "
@@ -286,9 +310,10 @@ def _section_ga(report: Report, context: dict) -> None:
     report.heading("2. The design search: the GA on the worked example's full model")
     made_by = ", ".join(f"{k} = {v:g}" for k, v in TRUTH_EXAMPLE.items())
     refine = design.spec.refine
+    polished = sum(r.evaluations for r in result.refinements)
     then = (f"then the best design is polished by {refine.method} ({refine.rounds} "
-            f"round(s) of at most {refine.max_evaluations} evaluations)" if refine.enabled
-            else "no refinement after it (a quick run)")
+            f"round(s) of about {refine.max_evaluations} evaluations; {polished} in all)"
+            if refine.enabled else "no refinement after it (a quick run)")
     report.text(
         f"Target: the pattern of the design that made the deposition above ({made_by}), "
         f"with the `{design.scenario.numerics.scheme}` scheme. GA: {ga.population} strings, "
@@ -306,7 +331,9 @@ def _section_ga(report: Report, context: dict) -> None:
     rows = [[i + 1, *(_fmt(values[n], 4) for n in design.space.names), f"{value:.6g}"]
             for i, (values, value) in enumerate(result.top[:10])]
     report.table(["design", *design.space.names, "Pi"], rows)
-    report.text("The top 10 designs found (distinct designs, best first).")
+    report.text("The top 10 designs found, best first. Each differs from the others by at "
+                "least 1e-9 of its box in some parameter, so several may agree to the digits "
+                "shown: the GA's parents gather about its best.")
     context["section_ga"] = result
 
 
@@ -428,8 +455,13 @@ def _part2(report: Report, context: dict) -> None:
         ["seed", context["seed"]]])
     report.heading("The best pattern over the target", 3)
     best = np.array([result.design[n] for n in design.space.names])
+    history = result.history
+    reached = int(history["generation"][np.argmax(history["best"] <= history["best"][-1])])
+    stop = (f"below its tolerance TOL = {ga.tolerance:g}" if result.cost_before_refinement
+            < ga.tolerance else f"not below its tolerance TOL = {ga.tolerance:g}: its best "
+            f"last improved at generation {reached}")
     report.text(f"On {source}: the GA reached Pi = {result.cost_before_refinement:.3g} in "
-                f"{len(result.history['generation'])} generations ({result.evaluations} "
+                f"{len(history['generation'])} generations ({stop}; {result.evaluations} "
                 f"evaluations with the refinement, {result.wall_time:.2f} s); the refinement "
                 f"took it to Pi = {result.cost:.3g}. Best design: "
                 + ", ".join(f"{k} = {v:.10g}" for k, v in result.design.items()) + ".")
@@ -446,8 +478,10 @@ def _part2(report: Report, context: dict) -> None:
                   "(green) and of the population (red) per generation; black star and "
                   "dotted line: the cost after the refinement")
     report.heading("The best four designs", 3)
-    report.table(["rank", *design.space.names, "Pi"],
-                 [[i + 1, *(f"{v[n]:.6f}" for n in design.space.names), f"{c:.3e}"]
+    refined = [design.space.as_dict(r.design) for r in result.refinements]
+    report.table(["rank", *design.space.names, "Pi", "from"],
+                 [[i + 1, *(f"{v[n]:.6f}" for n in design.space.names), f"{c:.3e}",
+                   "the refinement" if v in refined else "the GA"]
                   for i, (v, c) in enumerate(result.top[:4])])
 
 
@@ -469,11 +503,18 @@ def _errata(report: Report, context: dict) -> None:
     props = rp.droplet_properties(sc)
     wrong = (sc.bed.pixel_charge - props.charge) / props.charge  # (q_p - q_i) as a product
     lost = rp.simulate(sc.with_overrides({"bed.pixel_charge": wrong}))
-    d = shift(lost.landing_position)
+    d = shift(lost.landing_position)[lost.landed]
+    outcomes = ", ".join(f"{count} {name}" for name, count in
+                         lost.summary()["outcomes"].items())
+    effect = (f"mean landing shift {d.mean():.4f} m of the {d.size} that land, mean flight "
+              f"time {lost.flight_time[lost.landed].mean():.3g} s, "
+              f"{100 * lost.on_bed.mean():.0f}% on the bed" if d.size else
+              "no droplet lands: the stepping cannot follow a force this large (every "
+              f"droplet's integration fails within {lost.flight_time.max():.2g} s of its "
+              "release)")
     rows.append(["E5: (q_p - q_i) for q_p q_i in the Coulomb force",
-                 f"force x {abs(wrong / sc.bed.pixel_charge):.2g}; mean landing shift "
-                 f"{d.mean():.4f} m, mean flight time {lost.flight_time.mean():.3g} s, "
-                 f"{100 * lost.on_bed.mean():.0f}% on the bed"])
+                 f"force x {abs(wrong / sc.bed.pixel_charge):.2g}; {effect}; outcomes: "
+                 f"{outcomes} of {lost.count}"])
     times, initial = rp.initial_states(sc)
     flipped = initial.copy()
     extrusion = np.asarray(sc.extrusion.velocity)
@@ -530,11 +571,23 @@ def _tolerance(report: Report, context: dict) -> None:
 
 
 # ---- a large bed ------------------------------------------------------------------------------
-def _ring_spread(result) -> tuple[float, float]:
-    """Mean radius and RMS radial spread (m) of the landed droplets about the bed's centre."""
-    pos = result.landing_position[result.landed]
-    radius = np.hypot(pos[:, 0], pos[:, 2])
-    return float(radius.mean()), float(radius.std())
+def _ring_spread(result) -> tuple[float, float, float, float]:
+    """Mean radius and RMS radial spread (m) of the landed droplets about the bed's centre,
+    their RMS radial spread about the centre of the circle that fits them best (m), and
+    that centre's distance from the bed's (m).
+
+    The circle is Kasa's algebraic fit: x^2 + z^2 + D x + E z + F = 0 in least squares,
+    centre (-D/2, -E/2); unlike the points' mean, it does not move where the droplets
+    crowd on one side of the circle.
+    """
+    pos = result.landing_position[result.landed][:, [0, 2]]
+    radius = np.hypot(pos[:, 0], pos[:, 1])
+    rows = np.column_stack([pos, np.ones(len(pos))])
+    d, e, _ = np.linalg.lstsq(rows, -np.sum(pos**2, axis=1), rcond=None)[0]
+    centre = -0.5 * np.array([d, e])
+    own = np.linalg.norm(pos - centre, axis=1)
+    return (float(radius.mean()), float(radius.std()), float(own.std()),
+            float(np.hypot(*centre)))
 
 
 def _large_bed(report: Report, context: dict) -> None:
@@ -548,8 +601,9 @@ def _large_bed(report: Report, context: dict) -> None:
     bare = rp.simulate(sc, field=False)
     rows = []
     for name, res in (("64 x 64 ring", large), ("10 x 10 ring", small), ("no field", bare)):
-        mean, spread = _ring_spread(res)
-        rows.append([name, f"{mean:.4f}", f"{1e3 * spread:.2f}", f"{100 * res.on_bed.mean():.0f}"])
+        mean, spread, own, off = _ring_spread(res)
+        rows.append([name, f"{mean:.4f}", f"{1e3 * spread:.2f}", f"{1e3 * own:.2f}",
+                     f"{1e3 * off:.1f}", f"{100 * res.on_bed.mean():.0f}"])
     direct = rp.simulate(sc.with_overrides({"numerics.field_solver": "direct"}))
     first = rp.simulate(sc.with_overrides({"numerics.field_solver": "fast"}))
     fast = rp.simulate(sc.with_overrides({"numerics.field_solver": "fast"}))  # tables built
@@ -564,14 +618,24 @@ def _large_bed(report: Report, context: dict) -> None:
         f"{coarse.bed.size / 9:.3f} m apart, {int(np.sum(coarse.bed.pixel_mask))} on, the same "
         "total charge) pulls the circle towards a few pixels instead: a pattern the small bed "
         "cannot print.")
-    report.table(["bed", "mean landing radius [m]", "radial spread (RMS) [mm]", "on the bed [%]"],
+    report.table(["bed", "mean landing radius about the bed's centre [m]",
+                  "radial spread about the bed's centre (RMS) [mm]",
+                  "radial spread about its own best circle's centre (RMS) [mm]",
+                  "that centre's distance from the bed's [mm]", "on the bed [%]"],
                  rows)
+    report.text(
+        "The spread about the bed's centre is how far the print is from a circle on the "
+        "ring's centre; about its own best circle's centre (a least-squares fit), how far "
+        "it is from a circle at all. Without the field the arm prints a circle within "
+        f"{rows[2][3]} mm (RMS) of one centred {rows[2][4]} mm off the bed's centre; on the "
+        f"64 x 64 ring the print lies within {rows[0][2]} mm of a circle on the bed's centre "
+        f"({rows[0][3]} mm of its own best circle, centred {rows[0][4]} mm off).")
     report.figure(plots.side_by_side([large, small, bare], [
         f"64 x 64 ring: radial spread {rows[0][2]} mm", f"10 x 10 ring: radial spread "
         f"{rows[1][2]} mm", "no field"]), "large-bed",
         "The large bed's print (left), the same ring on a 10 x 10 bed (middle) and no field "
-        "(right), seen from above. Colour: each droplet's flight time, s; magenta diamonds: "
-        "the charged pixels")
+        "(right), seen from above; the titles' spreads are about the bed's centre. Colour: "
+        "each droplet's flight time, s; magenta diamonds: the charged pixels")
     report.text(
         f"The field solvers on this bed ({sc.numerics.scheme}, {large.count} droplets): the "
         f"direct sum {direct.wall_time:.2f} s, the fast solver (`numerics.field_solver = "
@@ -584,8 +648,7 @@ def _large_bed(report: Report, context: dict) -> None:
 
 
 # ---- many-body printing -------------------------------------------------------------------
-#: Near the Rayleigh limit of a 1 mm droplet: 8 pi (eps gamma R^3)^(1/2) = 2e-9 C for a
-#: surface tension gamma of about 0.6 N/m (a molten metal's).
+#: Near the Rayleigh limit of a 1 mm droplet (:func:`rayleigh_limit`: 1.8e-9 C).
 RAYLEIGH_CHARGE = 2e-9
 
 
@@ -630,27 +693,39 @@ def _many_body(report: Report, context: dict) -> None:
     report.figure(plots.landing_shift(plain, many, "assignment, interactions on vs off"),
                   "many-shift", "How far each droplet's landing point moves when droplets "
                   "interact (histogram over droplets, log scale)")
+    # a droplet every 3 ms: 2.4 mm apart at release, more than a diameter (every step's
+    # release puts them 0.8 mm apart, inside each other, where point charges do not hold)
     rayleigh = sc.with_overrides({"material.charge_density": [
-        0.0, RAYLEIGH_CHARGE / (sc.material.volume_fraction * props.volume)]})
+        0.0, RAYLEIGH_CHARGE / (sc.material.volume_fraction * props.volume)],
+        "numerics.release_interval": 3})
     alone = rp.simulate(rayleigh, field=False, together=True)
     crowd = rp.simulate(rayleigh.with_overrides({"physics.interactions": "coulomb"}),
                         field=False)
     r = _changes(alone, crowd)
     peak = crowd.deposits.peak_interaction[crowd.landed] / g
     report.heading("Droplets charged near their Rayleigh limit", 3)
+    outcomes = "; ".join(
+        f"{name}: " + ", ".join(f"{count} {what}" for what, count in
+                                run.summary()["outcomes"].items())
+        + f", {100 * run.on_bed.mean():.0f}% inside the pixel square"
+        for name, run in (("with interactions", crowd), ("without", alone)))
     report.text(
         f"The same printer with droplets of {RAYLEIGH_CHARGE:g} C (near the Rayleigh limit "
-        "of a 1 mm droplet), the bed's pixels off so that only the droplets' own charges act. "
+        "of a 1 mm droplet), one every 3 ms (2.4 mm apart at release, more than a diameter: "
+        "the charges are points, which holds while droplets do not overlap), the bed's "
+        "pixels off so that only the droplets' own charges act. "
         f"Their repulsion reaches {np.median(peak):.2g} g (median of each droplet's largest) "
         f"and reshapes the stream: landing points move by {r['median_shift']:.2g} m "
         f"(median), {r['max_shift']:.2g} m at most; the spread goes from "
         f"{r['spread_without']:.4g} m to {r['spread_with']:.4g} m, the mean flight time from "
-        f"{r['flight_without']:.4g} s to {r['flight_with']:.4g} s.")
-    report.figure(plots.comparison(crowd, alone), "many-rayleigh",
+        f"{r['flight_without']:.4g} s to {r['flight_with']:.4g} s. Outcomes of the "
+        f"{crowd.count} droplets, {outcomes}.")
+    report.figure(plots.comparison(crowd, alone, ("with interactions", "without interactions")),
+                  "many-rayleigh",
                   "Rayleigh-charged droplets, pixels off: with interactions (left) and "
                   "without (right); colour: flight time, s")
-    report.figure(plots.deposit_charge(crowd), "many-charge", "The charge the deposits hold at "
-                  "the end of the run, C per m^2 of bed")
+    report.figure(plots.deposit_charge(crowd, name="Rayleigh-charged droplets"), "many-charge",
+                  "The charge the deposits hold at the end of the run, C per m^2 of bed")
     passes = 2 if quick else 10
     ring = rp.load_scenario("assignment", [
         "arm.rates=[0.0, 0.0, 10.0]", "numerics.release_interval=3", "numerics.scheme=rk4",
@@ -686,6 +761,10 @@ def _bed_design(report: Report, context: dict) -> None:
         design = design.with_settings(gradient={"max_iterations": 4})
     sc = design.scenario
     target = rp.shaped_target(sc, "square")
+    # a short run first, so that no optimizer's time below holds the first compilation
+    # of the derivative kernels (tens of seconds on a fresh machine)
+    rp.optimize(design.with_settings(gradient={"max_iterations": 1, "starts": 1}), target,
+                optimizer="gradient", seed=seed)
     best = rp.optimize(design, target, optimizer="gradient", seed=seed)
     problem = best.problem
     space = design.space
@@ -723,12 +802,15 @@ def _bed_design(report: Report, context: dict) -> None:
         f"gradient optimizer (`bed-square`: bounded least squares on the landing points with "
         f"their exact Jacobian) brings Pi to {best.cost:.4f} in {best.evaluations} "
         f"evaluations ({best.wall_time:.1f} s); {100 * on_limit:.0f}% of the charges end on "
-        f"a limit, and the total charge is {np.abs(charges).sum():.3g} C. One evaluation of "
+        f"a limit; the net charge is {charges.sum():.3g} C (the start's "
+        f"{space.arrays[0].start * space.size:.3g} C), the sum of the charges' magnitudes "
+        f"{np.abs(charges).sum():.3g} C. One evaluation of "
         f"the landing points with their {space.size}-column Jacobian took "
         f"{each:.2f} s, {each / forward:.0f} times one forward evaluation "
         f"({forward * 1e3:.1f} ms). CMA-ES and the GA ran on the same problem with a budget "
         f"of {budget} evaluations, as many forward evaluations as the gradient's wall time "
-        "allows (their own wall times are in the table).")
+        "allows (their own wall times are in the table). A short gradient run before "
+        "them compiled the kernels, so no time here includes a compilation.")
     report.table(["design", "Pi", "evaluations", "wall time [s]"], [
         ["the field off", f"{no_field:.4f}", "1", "-"],
         [f"every pixel {space.arrays[0].start:g} C (the start)",
