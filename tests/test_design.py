@@ -486,6 +486,34 @@ def test_a_design_on_a_bound_that_prints_the_target_exactly_is_not_doubted():
     assert design_warnings(design, best) == doubted  # no cost given: as before
 
 
+def test_a_target_of_another_size_than_the_printers_is_named_in_a_warning():
+    """The course's target written in mm (1000 times too far out) or moved 10 m aside
+    cannot be printed by any design of the box; the warning gives the two sizes, the
+    target's and the best print's (median distance from the y axis), computed here from
+    the target and the best design's free fall. The target itself: no such warning."""
+    from robotprint.design.optimize import scale_warning
+    from robotprint.io import course_target
+
+    design = load_design("part2").with_settings(ga={"generations": 3, "tolerance": 0.0},
+                                                refine={"enabled": False})
+    target = course_target()
+    result = rp.optimize(design, target, seed=0)
+    assert not any("as far from the y axis" in w for w in result.warnings)
+    for moved in (1000 * target, target + [10.0, 0.0, 0.0]):
+        result = rp.optimize(design, moved, seed=0)
+        (line,) = [w for w in result.warnings if "as far from the y axis" in w]
+        landing = freefall_landing(design.space.apply(design.scenario, np.array(
+            [result.design[n] for n in design.space.names])))
+        far = np.median(np.hypot(moved[:, 0], moved[:, 2]))
+        near = np.median(np.hypot(landing[:, 0], landing[:, 2]))
+        assert far / near > 10 and result.cost > 0.5
+        assert line.startswith(f"the target lies {far / near:.3g} times as far from the y "
+                               f"axis as the best design's print (median {far:.3g} m against "
+                               f"{near:.3g} m), so Pi = {result.cost:.3g} cannot")
+    # a Pi below 0.5: no such warning, whatever the sizes
+    assert scale_warning(result.problem, np.zeros(4), moved, 0.4) == ""
+
+
 def test_a_target_written_with_z_up_is_named_in_a_warning():
     """Landing points lie on the bed, y = 0 with y up. The course's target with y and z
     swapped (the droplets' heights set to their z) cannot be matched, and says so; the

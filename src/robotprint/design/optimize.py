@@ -379,6 +379,27 @@ def design_warnings(design: Design, best: dict[str, float],
     return out
 
 
+def scale_warning(problem: Any, best: np.ndarray, target: np.ndarray, cost: float) -> str:
+    """One line when the target's size is not the printer's, '' otherwise.
+
+    Only where the best design's Pi stays above 0.5: then the target's median distance
+    from the y axis is compared with that of the best design's (d,) landing points, and a
+    ratio above 10 or below 1/10 is named, a target in other units (mm for m) or out of
+    the printer's reach, which no design of the box can print.
+    """
+    if not cost > 0.5:
+        return ""
+    landing = np.asarray(problem.landing(best))
+    far = float(np.median(np.hypot(target[:, 0], target[:, 2])))
+    near = float(np.median(np.hypot(landing[:, 0], landing[:, 2])))
+    if not (np.isfinite(far) and np.isfinite(near)) or near == 0.0 or 0.1 <= far / near <= 10:
+        return ""
+    return (f"the target lies {far / near:.3g} times as far from the y axis as the best "
+            f"design's print (median {far:.3g} m against {near:.3g} m), so Pi = {cost:.3g} "
+            "cannot come near 0: is the target in other units (it must be in m), or out of "
+            "the printer's reach?")
+
+
 def unlanded_warning(problem: Any, best: np.ndarray) -> str:
     """One line on the droplets of the best design (d,) that did not land, for the full
     model ('' if all land, and for the closed form, where every droplet lands): Pi
@@ -509,10 +530,11 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
                              gradient=gradient, cost_relaxed=relaxed, trace=trace)
     outcome.warnings = design_warnings(design, outcome.design, target_meta,
                                        outcome.cost, points)
-    unlanded = unlanded_warning(problem.problem,
-                                np.array([outcome.design[n] for n in design.space.names]))
-    if unlanded:
-        outcome.warnings.append(unlanded)
+    best = np.array([outcome.design[n] for n in design.space.names])
+    for line in (scale_warning(problem.problem, best, points, outcome.cost),
+                 unlanded_warning(problem.problem, best)):
+        if line:
+            outcome.warnings.append(line)
     if not np.isfinite(outcome.cost):
         outcome.warnings.append("no design could be scored (every cost is infinite): check "
                                 "the bounds of the parameters")
