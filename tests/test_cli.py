@@ -859,17 +859,34 @@ def test_a_set_of_a_free_parameter_is_named_where_no_optimizer_uses_its_value(tm
     lines = _unused_overrides(design, sets, "ga", "part2")
     assert len(lines) == 3  # numerics.dt is not a parameter of the design
     assert lines[0].startswith("--set arm.rates[0]: the design searches arm.rates[0] in "
-                               "[15, 16]; --optimizer ga does not use the value given")
+                               "[15, 16]; --optimizer ga searches the box and does not read "
+                               "the value given (the gradient optimizer starts from it);")
     assert "extrusion.velocity[1] in [-3.5, -3]" in lines[1] and "its value for it" in lines[1]
     assert all("robotprint show part2" in line for line in lines)
-    # the gradient optimizer's first start is the scenario's value of each scalar
+    (hybrid, *_) = _unused_overrides(design, sets, "hybrid", "part2")
+    assert "its gradient stage starts from that stage's designs, so neither reads" in hybrid
+    # the gradient optimizer's first start is the scenario's value of each scalar, clipped
+    # into its box (gradient.first_start)
+    from robotprint.design.gradient import first_start
+
     assert _unused_overrides(design, sets, "gradient", "part2") == []
-    # a table starts from its design's start, whichever optimizer
+    far = load_design("part2", ["arm.rates[0]=100"])
+    assert first_start(far.space, far.scenario)[0] == 16.0
+    (line,) = _unused_overrides(far, ["arm.rates[0]=100"], "gradient", "part2")
+    assert line == ("--set arm.rates[0]: arm.rates[0] = 100 lies outside [15, 16], so the "
+                    "gradient optimizer's first start clips it into the box")
+    (line,) = _unused_overrides(far, ["arm.rates[0]=100"], "ga", "part2")
+    assert "starts from it clipped into the box (arm.rates[0] = 100 lies outside" in line
+    # a table: the gradient and the hybrid start it from its start, the others search it
     square = load_design("bed-square", ["bed.pixel_charge=1e-6"])
-    for optimizer in ("ga", "gradient"):
+    for optimizer, how in (("gradient", "the table starts from its start, -8e-05"),
+                           ("hybrid", "the table starts from its start, -8e-05"),
+                           ("ga", "--optimizer ga searches its box"),
+                           ("cma", "--optimizer cma searches its box")):
         (line,) = _unused_overrides(square, ["bed.pixel_charge=1e-6"], optimizer, "x.toml")
-        assert "bed.pixel_charge is a free parameter" in line and "start, -8e-05" in line
-        assert "robotprint show" not in line
+        assert line == ("--set bed.pixel_charge: bed.pixel_charge is a free parameter of this "
+                        f"design and no optimizer reads the value given ({how}); to hold it, "
+                        "take it out of the design's [parameters]")
     proc = run("optimize", "part2", "--target", str(course_npz), *OPT_FAST, "--set",
                "arm.rates[0]=15.5", "--out", str(tmp_path / "o"))
     assert proc.returncode == 0, proc.stderr

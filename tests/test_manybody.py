@@ -456,3 +456,43 @@ def test_threads_that_share_the_pair_sums_change_no_bit(monkeypatch):
     assert np.array_equal(one.landing_position, two.landing_position)
     assert np.array_equal(one.deposits.peak_interaction, two.deposits.peak_interaction)
     assert np.array_equal(one.final_temperature, two.final_temperature)
+
+
+def test_droplets_released_closer_than_a_diameter_are_named_and_rest_inside_each_other():
+    """With a still arm each droplet leaves from the same point, so the one released
+    before has moved by v dt + g dt^2 / 2: the spacing is |v| dt + g dt^2 / 2 for a
+    vertical extrusion, by hand. The assignment's printer releases its 2 mm droplets
+    about 1.2 mm apart: stacked, they stick where they meet in flight, inside each other.
+    The deposits that rest inside each other are counted by a brute-force search of
+    their centres; released every second step they clear a diameter, and nothing is said."""
+    from robotprint.forward import crowding_warning
+    from robotprint.physics.kinematics import release_spacing
+
+    still = rp.load_scenario("assignment", ["arm.rates=[0, 0, 0]",
+                                            "extrusion.velocity=[0, -1.2, 0]"])
+    for interval in (1, 3):
+        sc = still.with_overrides({"numerics.release_interval": interval})
+        times, initial = rp.initial_states(sc)
+        gap = interval * sc.numerics.dt
+        assert release_spacing(times, initial, np.array(sc.fields.gravity)) == pytest.approx(
+            1.2 * gap + 0.5 * 9.81 * gap**2, rel=1e-9)
+    over = ["physics.deposition=stack", "physics.interactions=coulomb",
+            "numerics.duration=0.3"]
+    crowded = rp.simulate(rp.load_scenario("assignment", over))
+    d, radius = crowded.deposits, crowded.scenario.droplet.radius
+    centres = d.position[d.landed]
+    gap = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    inside = np.sum(np.triu(gap < 2 * radius * (1 - 1e-3), k=1))
+    s = d.summary()
+    assert s["overlapping_pairs"] == inside > s["touching_pairs"] / 2
+    assert s["closest_centres"] == pytest.approx(gap[np.triu_indices(len(centres), 1)].min(),
+                                                 rel=1e-12)
+    times, initial = rp.initial_states(crowded.scenario)
+    spacing = release_spacing(times, initial, np.array(crowded.scenario.fields.gravity))
+    line = crowding_warning(crowded)
+    assert line.startswith(f"droplets leave the dispenser {1e3 * spacing:.3g} mm apart")
+    assert f"{inside} of the {s['touching_pairs']} touching deposit pairs rest inside" in line
+    assert "numerics.release_interval = 2 or more" in line
+    spaced = rp.simulate(rp.load_scenario("assignment", [*over, "numerics.release_interval=2"]))
+    assert spaced.deposits.summary()["overlapping_pairs"] == 0
+    assert crowding_warning(spaced) == "" and crowding_warning(rp.simulate(still)) == ""

@@ -42,8 +42,10 @@ def test_report_files_and_numbers(quick_report):
     assert md.count("| min landing [K] |") == 2
     # the erratum E5 row gives the droplets' outcomes (its reading fails every droplet)
     (e5,) = [line for line in md.splitlines() if line.startswith("| E5:")]
-    assert re.search(r"outcomes: .* of 3000 \|$", e5)
-    assert ("no droplet lands" in e5) == (" landed" not in e5.split("outcomes:")[1])
+    counts = dict((name, int(n)) for n, name in re.findall(
+        r"(\d+) ([a-z ]+?)(?:, | of 3000 \|$)", e5.split("outcomes: ")[1]))
+    assert sum(counts.values()) == 3000, e5
+    assert ("no droplet lands" in e5) == ("landed" not in counts)
     # Part 2's best four say which came from the refinement
     assert "| Pi | from |" in md and "| the refinement |" in md
     # the bed's design gives its net charge, not the magnitudes' sum under that name
@@ -159,3 +161,18 @@ def test_the_ring_spread_tells_a_circle_off_the_centre_from_a_blurred_one():
     assert _ring_spread(result)[2] < 1e-12
     assert _ring_spread(result)[3] == pytest.approx(0.01, rel=1e-9)
 
+
+
+def test_the_best_four_name_a_design_the_refinement_kept_as_the_gas():
+    """A start the refinement cannot improve comes back as it is: the GA's own design,
+    which the Part 2 table must not call the refinement's."""
+    from robotprint.design.refine import Refinement
+    from robotprint.design.space import load_design
+    from robotprint.report import _refined
+
+    space = load_design("part2").space
+    a, b = space.lower + 0.25 * space.width, space.lower + 0.5 * space.width
+    better = Refinement(a, b, 0.2, 0.1, 10)
+    kept = Refinement(a, a, 0.2, 0.2, 10)
+    result = type("R", (), {"refinements": [better, kept]})
+    assert _refined(result, space) == [space.as_dict(b)]

@@ -243,6 +243,7 @@ def simulate(
     the mean flight time and the spread: the RMS distance of the landed droplets from
     their mean landing point, m.
     """
+    from robotprint.forward import crowding_warning
     from robotprint.runs import ANIMATIONS, EXPORTS, recording_interval, write_simulation
 
     try:
@@ -280,6 +281,9 @@ def simulate(
                 typer.echo(f"structure: {d['deposits']} deposits in {d['layers']} layers, "
                            f"top {1e3 * d['max_height']:.3f} mm, {d['touching_pairs']} "
                            f"touching pairs, charge {d['mean_charge']:.3g} C each (mean)")
+        crowded = crowding_warning(results[0])
+        if crowded:
+            _warn(crowded)
         failed = results[0].summary()["outcomes"].get("integration failed", 0)
         if failed:
             from robotprint.integrate.status import FAILED_CAUSES
@@ -525,34 +529,58 @@ def _best_values(design: dict[str, float], space: Any, out: Path) -> str:
 
 def _unused_overrides(design: Any, overrides: list[str], optimizer: str,
                       name: str) -> list[str]:
-    """A warning for each ``--set`` of a free parameter whose value no optimizer uses:
-    a table's (a table starts from its ``start``) and, but for the gradient optimizer's
-    first start, a scalar's. ``name``: the design as given on the command line."""
+    """A warning for each ``--set`` of a free parameter whose value the optimizer does not
+    read as given: a table's (the gradient and hybrid optimizers start it from its
+    ``start``, the others search its box), a scalar's but for the gradient optimizer,
+    whose first start is the value clipped into the box. ``name``: the design as given
+    on the command line."""
     from robotprint.design.space import free_parameters_overridden
-    from robotprint.scenario import design_names
+    from robotprint.scenario import _split_key, design_names
 
     space = design.space
     tables = {spec.name: spec for spec in space.arrays}
     where = "the design's [parameters]" + (f" (the preset's file: robotprint show {name})"
-                                  if name in design_names() else "")
+                                           if name in design_names() else "")
+    hold = f"to hold it, take it out of {where}"
+    resolved = design.scenario.to_dict()
     lines = []
     for key, names in free_parameters_overridden(space, overrides):
         table = next((spec for t, spec in tables.items()
                       if names[0] == t or names[0].startswith(f"{t}[")), None)
         if table is not None:
+            how = (f"the table starts from its start, {table.start:g}"
+                   if optimizer in ("gradient", "hybrid") else
+                   f"--optimizer {optimizer} searches its box")
             lines.append(f"--set {key}: {table.name} is a free parameter of this design and "
-                         f"no optimizer uses the value given (the table starts from its "
-                         f"start, {table.start:g}); to hold it, take it out of {where}")
+                         f"no optimizer reads the value given ({how}); {hold}")
             continue
-        if optimizer == "gradient":  # the gradient's first start is the scenario's value
+        columns = [space.names.index(n) for n in names]
+        values = []
+        for n in names:
+            value: Any = resolved
+            for token in _split_key(n):
+                value = value[token]
+            values.append(float(value))
+        low, high = space.lower[columns], space.upper[columns]
+        outside = "; ".join(f"{n} = {v:g} lies outside [{lo:g}, {hi:g}]" for n, v, lo, hi in
+                            zip(names, values, low, high, strict=True) if not lo <= v <= hi)
+        if optimizer == "gradient":
+            if outside:
+                lines.append(f"--set {key}: {outside}, so the gradient optimizer's first "
+                             "start clips it into the box")
             continue
-        free = ", ".join(f"{n} in [{space.lower[space.names.index(n)]:g}, "
-                         f"{space.upper[space.names.index(n)]:g}]" for n in names)
+        free = ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, lo, hi in
+                         zip(names, low, high, strict=True))
         what = ("the value given" if names == [key]
                 else f"its value for {'it' if len(names) == 1 else 'them'}")
-        lines.append(f"--set {key}: the design searches {free}; --optimizer {optimizer} "
-                     f"does not use {what} (the gradient optimizer starts from it); to "
-                     f"hold it, take it out of {where}")
+        if optimizer == "hybrid":
+            how = ("--optimizer hybrid's first stage searches the box and its gradient stage "
+                   f"starts from that stage's designs, so neither reads {what}")
+        else:
+            clipped = f" clipped into the box ({outside})" if outside else ""
+            how = (f"--optimizer {optimizer} searches the box and does not read {what} (the "
+                   f"gradient optimizer starts from it{clipped})")
+        lines.append(f"--set {key}: the design searches {free}; {how}; {hold}")
     return lines
 
 

@@ -13,6 +13,9 @@ from typing import Any
 
 import numpy as np
 
+#: A touching pair whose centres are closer than 2R (1 - OVERLAP) rests inside each other.
+OVERLAP = 1e-3
+
 #: Arrays a Deposits carries (saved in result.npz with the prefix ``deposit_``).
 DEPOSIT_ARRAYS = {
     "partner": "(N,) int; what each deposit rests on: -1 the bed, i >= 0 droplet i, "
@@ -100,17 +103,28 @@ class Deposits:
         out[count > 0] = running[count[count > 0] - 1]
         return out
 
+    @property
+    def pair_distances(self) -> np.ndarray:
+        """(P,) m: the centre distance of each touching pair, 2R where two deposits
+        touch, less where they rest inside each other."""
+        pairs = np.asarray(self.pairs, dtype=np.int64).reshape(-1, 2)
+        return np.linalg.norm(self.position[pairs[:, 0]] - self.position[pairs[:, 1]], axis=1)
+
     def summary(self) -> dict[str, Any]:
-        """Deposits, layers, highest point (m), touching pairs, mean and extreme charge (C)
-        and temperature (K)."""
+        """Deposits, layers, highest point (m), touching pairs and those that rest inside
+        each other (centres closer than 2R by more than 0.1 %), mean and extreme charge
+        (C) and temperature (K)."""
         landed = self.landed
         if not landed.any():
             return {"deposits": 0}
+        distances = self.pair_distances
         return {
             "deposits": int(landed.sum()),
             "layers": int(self.layer.max()) + 1,
             "max_height": float(self.height[landed].max()),
             "touching_pairs": int(len(self.pairs)),
+            "overlapping_pairs": int(np.sum(distances < 2.0 * self.radius * (1.0 - OVERLAP))),
+            "closest_centres": float(distances.min()) if distances.size else None,
             "on_bed": int(self.on_bed[landed].sum()),
             "mean_charge": float(self.charge[landed].mean()),
             "mean_temperature": float(self.temperature[landed].mean()),

@@ -10,6 +10,7 @@ out, or it leaves the domain, or it cannot be integrated), and returns a
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -29,7 +30,7 @@ from robotprint.integrate import (
 from robotprint.integrate.many import ManyOutcome, many_body, run_many
 from robotprint.integrate.status import FAILED, LANDED
 from robotprint.physics.coulomb import charge_scale, field_at_many, pixel_array
-from robotprint.physics.kinematics import release_states
+from robotprint.physics.kinematics import release_spacing, release_states
 from robotprint.physics.materials import DropletProperties
 from robotprint.physics.materials import droplet_properties as properties_of
 from robotprint.physics.model import Model, pack
@@ -51,6 +52,43 @@ def initial_states(
                               initial_angles=arm.initial_angles, rates=rates)
     dv = scenario.extrusion.velocity if extrusion is None else extrusion
     return times, release_states(arm, times, dv, scenario.droplet.initial_temperature)
+
+
+def droplet_spacing(scenario: Scenario) -> float:
+    """How far apart a scenario's droplets leave the dispenser, m: the median over
+    consecutive releases (:func:`robotprint.physics.kinematics.release_spacing`)."""
+    times, initial = initial_states(scenario)
+    return release_spacing(times, initial, np.asarray(scenario.fields.gravity, dtype=float))
+
+
+def crowding_warning(result: Result) -> str:
+    """One line when a many-body run's droplets leave the dispenser closer than their
+    diameter ('' otherwise, and for a run without interactions or stacking).
+
+    Such droplets overlap in flight, which neither the point charges of the interactions
+    nor the contact of spheres describes; stacked, they stick where they meet, inside
+    each other. The line gives the spacing (:func:`droplet_spacing`), the release
+    interval that clears a diameter with a tenth to spare, and for a stacked run the
+    touching pairs that rest inside each other.
+    """
+    sc = result.scenario
+    if result.deposits is None:
+        return ""
+    spacing = droplet_spacing(sc)
+    diameter = 2.0 * sc.droplet.radius
+    if not spacing < diameter:
+        return ""
+    interval = sc.numerics.release_interval
+    enough = max(interval + 1, math.ceil(interval * 1.1 * diameter / max(spacing, 1e-300)))
+    summary = result.deposits.summary()
+    inside = (f"; {summary['overlapping_pairs']} of the {summary['touching_pairs']} touching "
+              "deposit pairs rest inside each other (centres down to "
+              f"{summary['closest_centres'] / sc.droplet.radius:.2f} R apart, 2 R touching)"
+              if summary.get("overlapping_pairs") else "")
+    return (f"droplets leave the dispenser {1e3 * spacing:.3g} mm apart (median), closer "
+            f"than their diameter of {1e3 * diameter:.3g} mm: they overlap in flight, "
+            f"which the interactions and contacts of spheres do not describe{inside}; "
+            f"release fewer (numerics.release_interval = {enough} or more)")
 
 
 def droplet_properties(scenario: Scenario) -> DropletProperties:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import base64
 import html
+import importlib
 import json
 import platform
 import time
@@ -38,7 +39,9 @@ import numpy as np
 import robotprint as rp
 from robotprint import atomic, plots
 from robotprint.animate import animate
+from robotprint.forward import droplet_spacing
 from robotprint.freefall import DERIVATION
+from robotprint.integrate.status import FAILED
 from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.progress import Progress
 from robotprint.tolerance import tolerance_study
@@ -478,11 +481,18 @@ def _part2(report: Report, context: dict) -> None:
                   "(green) and of the population (red) per generation; black star and "
                   "dotted line: the cost after the refinement")
     report.heading("The best four designs", 3)
-    refined = [design.space.as_dict(r.design) for r in result.refinements]
+    refined = _refined(result, design.space)
     report.table(["rank", *design.space.names, "Pi", "from"],
                  [[i + 1, *(f"{v[n]:.6f}" for n in design.space.names), f"{c:.3e}",
                    "the refinement" if v in refined else "the GA"]
                   for i, (v, c) in enumerate(result.top[:4])])
+
+
+def _refined(result: Any, space: Any) -> list[dict[str, float]]:
+    """The designs the refinement made (a start it could not improve is kept as it is,
+    which is the GA's design)."""
+    return [space.as_dict(r.design) for r in result.refinements
+            if r.cost_after < r.cost_before]
 
 
 # ---- errata -----------------------------------------------------------------------------------
@@ -506,12 +516,17 @@ def _errata(report: Report, context: dict) -> None:
     d = shift(lost.landing_position)[lost.landed]
     outcomes = ", ".join(f"{count} {name}" for name, count in
                          lost.summary()["outcomes"].items())
-    effect = (f"mean landing shift {d.mean():.4f} m of the {d.size} that land, mean flight "
-              f"time {lost.flight_time[lost.landed].mean():.3g} s, "
-              f"{100 * lost.on_bed.mean():.0f}% on the bed" if d.size else
-              "no droplet lands: the stepping cannot follow a force this large (every "
-              f"droplet's integration fails within {lost.flight_time.max():.2g} s of its "
-              "release)")
+    failed = lost.status == FAILED
+    if d.size:
+        effect = (f"mean landing shift {d.mean():.4f} m of the {d.size} that land, mean "
+                  f"flight time {lost.flight_time[lost.landed].mean():.3g} s, "
+                  f"{100 * lost.on_bed.mean():.0f}% on the bed")
+    elif failed.all():
+        effect = ("no droplet lands: the stepping cannot follow a force this large (every "
+                  f"droplet's integration fails within {lost.flight_time.max():.2g} s of its "
+                  "release)")
+    else:
+        effect = "no droplet lands"
     rows.append(["E5: (q_p - q_i) for q_p q_i in the Coulomb force",
                  f"force x {abs(wrong / sc.bed.pixel_charge):.2g}; {effect}; outcomes: "
                  f"{outcomes} of {lost.count}"])
@@ -578,9 +593,12 @@ def _ring_spread(result) -> tuple[float, float, float, float]:
 
     The circle is Kasa's algebraic fit: x^2 + z^2 + D x + E z + F = 0 in least squares,
     centre (-D/2, -E/2); unlike the points' mean, it does not move where the droplets
-    crowd on one side of the circle.
+    crowd on one side of the circle. It needs points around much of the circle (the
+    report's prints go round it whole); with fewer than three, NaN.
     """
     pos = result.landing_position[result.landed][:, [0, 2]]
+    if len(pos) < 3:
+        return (float("nan"),) * 4
     radius = np.hypot(pos[:, 0], pos[:, 1])
     rows = np.column_stack([pos, np.ones(len(pos))])
     d, e, _ = np.linalg.lstsq(rows, -np.sum(pos**2, axis=1), rcond=None)[0]
@@ -693,11 +711,12 @@ def _many_body(report: Report, context: dict) -> None:
     report.figure(plots.landing_shift(plain, many, "assignment, interactions on vs off"),
                   "many-shift", "How far each droplet's landing point moves when droplets "
                   "interact (histogram over droplets, log scale)")
-    # a droplet every 3 ms: 2.4 mm apart at release, more than a diameter (every step's
-    # release puts them 0.8 mm apart, inside each other, where point charges do not hold)
+    # a droplet every 3 ms, more than a diameter apart at release (every step's release
+    # puts them inside each other, where point charges do not hold)
     rayleigh = sc.with_overrides({"material.charge_density": [
         0.0, RAYLEIGH_CHARGE / (sc.material.volume_fraction * props.volume)],
         "numerics.release_interval": 3})
+    spacing = droplet_spacing(rayleigh)
     alone = rp.simulate(rayleigh, field=False, together=True)
     crowd = rp.simulate(rayleigh.with_overrides({"physics.interactions": "coulomb"}),
                         field=False)
@@ -711,8 +730,9 @@ def _many_body(report: Report, context: dict) -> None:
         for name, run in (("with interactions", crowd), ("without", alone)))
     report.text(
         f"The same printer with droplets of {RAYLEIGH_CHARGE:g} C (near the Rayleigh limit "
-        "of a 1 mm droplet), one every 3 ms (2.4 mm apart at release, more than a diameter: "
-        "the charges are points, which holds while droplets do not overlap), the bed's "
+        f"of a 1 mm droplet), one every 3 ms ({1e3 * spacing:.2g} mm apart at release, "
+        f"{spacing / (2 * sc.droplet.radius):.2g} diameters: the charges are points, which "
+        "holds while droplets do not overlap), the bed's "
         "pixels off so that only the droplets' own charges act. "
         f"Their repulsion reaches {np.median(peak):.2g} g (median of each droplet's largest) "
         f"and reshapes the stream: landing points move by {r['median_shift']:.2g} m "
@@ -732,12 +752,14 @@ def _many_body(report: Report, context: dict) -> None:
         f"numerics.duration={passes * 2 * np.pi / 10.0:.6f}", "physics.deposition=stack",
         "physics.interactions=coulomb", "numerics.settling_time=0.4"])
     built = rp.simulate(ring)
+    apart = droplet_spacing(ring)
     s = built.deposits.summary()
     report.heading(f"A ring printed {passes} times", 3)
     report.text(
         f"Only the arm's last link turns (10 rad/s), so the dispenser circles and prints a "
         f"ring every {2 * np.pi / 10:.3f} s, {passes} times over, one droplet every 3 ms "
-        f"(2.4 mm apart, more than a diameter), stacking by capture on contact. "
+        f"({1e3 * apart:.2g} mm apart, {apart / (2 * ring.droplet.radius):.2g} diameters), "
+        "stacking by capture on contact. "
         f"{s.get('deposits', 0)} deposits in {s.get('layers', 0)} layers, the highest "
         f"{1e3 * s.get('max_height', 0):.2f} mm; {s.get('touching_pairs', 0)} touching pairs "
         f"conduct heat; {s.get('on_bed', 0)} deposits touch the bed; mean temperature at the "
@@ -765,6 +787,7 @@ def _bed_design(report: Report, context: dict) -> None:
     # of the derivative kernels (tens of seconds on a fresh machine)
     rp.optimize(design.with_settings(gradient={"max_iterations": 1, "starts": 1}), target,
                 optimizer="gradient", seed=seed)
+    importlib.import_module("cma")  # about a second, which CMA-ES's time should not hold
     best = rp.optimize(design, target, optimizer="gradient", seed=seed)
     problem = best.problem
     space = design.space

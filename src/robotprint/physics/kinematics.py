@@ -100,3 +100,27 @@ def arm_joints(arm: Any, time: float) -> np.ndarray:
     base = np.asarray(arm.base, dtype=float)
     cuts = [(0.0, 0.0, 0.0), (l1, 0.0, 0.0), (l1, l2, 0.0), (l1, l2, l3)]
     return np.array([base + np.array(tip_offset(*cut, *trig)) for cut in cuts])
+
+
+def release_spacing(times: np.ndarray, initial: np.ndarray, gravity: np.ndarray) -> float:
+    """How far apart droplets are as they leave the dispenser, m: the median distance
+    from each droplet at its release to the one released before it, that one moved on
+    ballistically since its own release (drag and field act little over one interval).
+
+    Parameters
+    ----------
+    times : (N,) s, release times in order
+    initial : (N, 7) release states: x, y, z (m), vx, vy, vz (m/s), theta (K)
+    gravity : (3,) m/s^2
+
+    Returns
+    -------
+    float
+        m; infinity with fewer than two droplets.
+    """
+    if len(times) < 2:
+        return float("inf")
+    gap = np.diff(times)[:, None]
+    before = (initial[:-1, :3] + initial[:-1, 3:6] * gap
+              + 0.5 * np.asarray(gravity, dtype=float) * gap**2)
+    return float(np.median(np.linalg.norm(initial[1:, :3] - before, axis=1)))
