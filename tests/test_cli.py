@@ -167,6 +167,23 @@ def test_mat_export_has_a_status_legend_units_and_the_scenario(tmp_path):
     assert str(units["landing_temperature"][0]) == "K" and str(units["flight_time"][0]) == "s"
     scenario = rp.scenario.scenario_from_dict(tomllib.loads(str(mat["scenario"][0])))
     assert scenario == rp.load_scenario(out / "scenario.toml")
+    # what result.npz holds, each array with its unit (wall_time was left out)
+    with np.load(out / "result.npz") as saved:
+        for name in saved.files:
+            if name not in ("scheme", "field_on"):
+                np.testing.assert_array_equal(np.squeeze(mat[name]), np.squeeze(saved[name]))
+                assert str(units[name][0]), name
+    # a many-body run's deposits too, as in its result.npz
+    from robotprint.io import export_matlab
+
+    stacked = rp.simulate(rp.load_scenario("assignment",
+                                           [*SMALL[1::2], "physics.deposition=stack"]))
+    export_matlab(stacked, tmp_path / "stack.mat")
+    mat = scipy.io.loadmat(tmp_path / "stack.mat")
+    for name, values in stacked.saved_arrays().items():
+        if name.startswith("deposit_"):
+            np.testing.assert_array_equal(np.squeeze(mat[name]), np.squeeze(values))
+            assert str(mat["units"][0, 0][name][0]), name
 
 
 def test_vtk_export_has_the_bed_and_a_frame_count_from_the_run(tmp_path):

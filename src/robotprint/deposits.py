@@ -20,7 +20,8 @@ OVERLAP = 1e-3
 DEPOSIT_ARRAYS = {
     "partner": "(N,) int; what each deposit rests on: -1 the bed, i >= 0 droplet i, "
     "-3 at rest in contact (capture = rest), -2 not deposited",
-    "on_bed": "(N,) bool; the deposit touches the bed",
+    "on_bed": "(N,) bool; the deposit touches the bed, rather than resting on deposits only "
+    "(Result.on_bed is another thing: landed inside the pixel square)",
     "charge": "(N,) C; each droplet's charge at the end of the run",
     "temperature": "(N,) K; at the end of the run (stack: from the deposits' heat network)",
     "pairs": "(P, 2) int; touching deposits (stack)",

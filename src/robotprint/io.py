@@ -42,6 +42,13 @@ UNITS = {
     "landing_position": "m", "landing_velocity": "m/s", "landing_temperature": "K",
     "flight_time": "s", "landing_time": "s", "final_temperature": "K",
     "status": "code (see status_legend)", "steps": "count", "evaluations": "count",
+    "wall_time": "s",
+    "deposit_partner": "droplet index from 0 (-1 the bed, -2 not deposited, -3 at rest in "
+    "contact)",
+    "deposit_on_bed": "true where the deposit touches the bed",
+    "deposit_charge": "C", "deposit_temperature": "K",
+    "deposit_pairs": "droplet indices from 0 (P x 2)", "deposit_peak_interaction": "m/s^2",
+    "deposit_step": "s",
 }
 
 
@@ -350,14 +357,15 @@ def status_legend() -> str:
 
 def export_matlab(result: Result, path: str | Path) -> None:
     """Write a ``.mat`` for MATLAB users: ``ri`` (3 x N landing points, the course's
-    layout), every array of the result (N x 3 arrays as they are), ``status_legend``
-    (what each status code means), ``units`` (a struct: the unit of each array),
-    ``scenario`` (the resolved scenario as TOML text), ``scheme`` and ``field_on``."""
-    arrays: dict[str, Any] = {k: np.asarray(v) for k, v in result.arrays().items()}
+    layout), what ``result.npz`` holds (:meth:`robotprint.results.Result.saved_arrays`:
+    N x 3 arrays as they are; a many-body run's deposits too), ``status_legend`` (what
+    each status code means), ``units`` (a struct: the unit of each array) and
+    ``scenario`` (the resolved scenario as TOML text)."""
+    arrays: dict[str, Any] = {k: np.asarray(v) for k, v in result.saved_arrays().items()}
     arrays["ri"] = result.landing_position.T.copy()
     arrays["status"] = arrays["status"].astype(np.int32)
     arrays["status_legend"] = status_legend()
-    arrays["units"] = dict(UNITS)
+    arrays["units"] = {k: v for k, v in UNITS.items() if k in arrays}
     arrays["scenario"] = result.scenario.to_toml()
     arrays["scheme"] = result.scheme
     arrays["field_on"] = bool(result.field_on)

@@ -202,17 +202,24 @@ class Result:
         """Every array of :data:`RESULT_ARRAYS` by name."""
         return {name: getattr(self, name) for name in RESULT_ARRAYS}
 
-    def save(self, folder: str | Path) -> Path:
-        """Write ``result.npz`` (every array of :data:`RESULT_ARRAYS`, the scheme and
-        whether the field was on) and the resolved ``scenario.toml`` into ``folder``,
-        each atomically; return the npz path."""
-        arrays = self.arrays()  # everything computed before the first file is written
+    def saved_arrays(self) -> dict[str, np.ndarray]:
+        """What ``result.npz`` holds: :meth:`arrays`, ``scheme``, ``field_on``,
+        ``wall_time`` (s) and, for a many-body run, the deposits' arrays
+        (``deposit_<name>``, :data:`robotprint.deposits.DEPOSIT_ARRAYS`) and
+        ``deposit_step`` (s)."""
+        arrays = self.arrays()
         arrays["scheme"] = np.array(self.scheme)
         arrays["field_on"] = np.array(self.field_on)
         arrays["wall_time"] = np.array(self.wall_time)
         if self.deposits is not None:
             arrays.update(self.deposits.arrays())
             arrays["deposit_step"] = np.array(self.deposits.step)
+        return arrays
+
+    def save(self, folder: str | Path) -> Path:
+        """Write ``result.npz`` (:meth:`saved_arrays`) and the resolved ``scenario.toml``
+        into ``folder``, each atomically; return the npz path."""
+        arrays = self.saved_arrays()  # everything computed before the first file is written
         toml = self.scenario.to_toml()
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
