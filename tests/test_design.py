@@ -320,6 +320,11 @@ def test_target_files_round_trip_and_bad_targets(tmp_path, small):
 
         save_target(points, path)
         np.testing.assert_array_equal(rp.load_target(path, points.shape[0]), points)
+    # a CSV written by hand: comments, a header and blank lines (docs/design.md's table)
+    (tmp_path / "hand.csv").write_text("# my target, m\nx,y,z\n\n0.1,0,0.2\n# more\n"
+                                       "0.3,0,-0.4\n")
+    np.testing.assert_array_equal(rp.load_target(tmp_path / "hand.csv"),
+                                  [[0.1, 0.0, 0.2], [0.3, 0.0, -0.4]])
     with pytest.raises(rp.InputError, match="has 60 droplets, the design releases 3000"):
         rp.load_target(tmp_path / "t.mat", 3000)
     import scipy.io
