@@ -493,6 +493,29 @@ def test_droplets_released_closer_than_a_diameter_are_named_and_rest_inside_each
     assert line.startswith(f"droplets leave the dispenser {1e3 * spacing:.3g} mm apart")
     assert f"{inside} of the {s['touching_pairs']} touching deposit pairs rest inside" in line
     assert "numerics.release_interval = 2 or more" in line
+    assert "which the point charges of the interactions and the contacts of spheres" in line
     spaced = rp.simulate(rp.load_scenario("assignment", [*over, "numerics.release_interval=2"]))
     assert spaced.deposits.summary()["overlapping_pairs"] == 0
     assert crowding_warning(spaced) == "" and crowding_warning(rp.simulate(still)) == ""
+
+
+def test_the_release_interval_that_clears_a_diameter_is_the_smallest():
+    """Dropped from a still dispenser with no extrusion speed, the droplet before has
+    fallen g (k dt)^2 / 2 when the next leaves: a tenth over a 2 mm diameter needs
+    k dt >= sqrt(2 x 2.2e-3 / 9.81) = 21.18 ms, k = 22 at dt = 1 ms (by hand; the
+    spacing is not proportional to k). Without gravity they never part."""
+    from robotprint.forward import clearing_interval, crowding_warning
+
+    still = rp.load_scenario("assignment", [
+        "arm.rates=[0, 0, 0]", "extrusion.velocity=[0, 0, 0]", "numerics.duration=0.2",
+        "numerics.settling_time=0.6", "physics.deposition=stack"])
+    assert clearing_interval(still) == 22
+    tower = rp.simulate(still.with_overrides({"numerics.release_interval": 22}))
+    summary = tower.deposits.summary()
+    assert summary["deposits"] == 9 and summary["overlapping_pairs"] == 0
+    assert crowding_warning(tower) == ""
+    line = crowding_warning(rp.simulate(still.with_overrides({"numerics.duration": 0.05})))
+    assert "which the contacts of spheres do not describe" in line and "interactions" not in line
+    assert line.endswith("release fewer (numerics.release_interval = 22 or more)")
+    weightless = still.with_overrides({"fields.gravity": [0.0, 0.0, 0.0]})
+    assert clearing_interval(weightless) is None

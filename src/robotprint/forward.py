@@ -10,7 +10,6 @@ out, or it leaves the domain, or it cannot be integrated), and returns a
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -67,9 +66,9 @@ def crowding_warning(result: Result) -> str:
 
     Such droplets overlap in flight, which neither the point charges of the interactions
     nor the contact of spheres describes; stacked, they stick where they meet, inside
-    each other. The line gives the spacing (:func:`droplet_spacing`), the release
-    interval that clears a diameter with a tenth to spare, and for a stacked run the
-    touching pairs that rest inside each other.
+    each other. The line gives the spacing (:func:`droplet_spacing`), the smallest
+    release interval whose spacing clears a diameter by a tenth (:func:`clearing_interval`),
+    and for a stacked run the touching pairs that rest inside each other.
     """
     sc = result.scenario
     if result.deposits is None:
@@ -78,17 +77,51 @@ def crowding_warning(result: Result) -> str:
     diameter = 2.0 * sc.droplet.radius
     if not spacing < diameter:
         return ""
-    interval = sc.numerics.release_interval
-    enough = max(interval + 1, math.ceil(interval * 1.1 * diameter / max(spacing, 1e-300)))
+    laws = [*(["the point charges of the interactions"]
+              if sc.physics.interactions != "off" else []),
+            *(["the contacts of spheres"] if result.deposits.stacked else [])]
     summary = result.deposits.summary()
     inside = (f"; {summary['overlapping_pairs']} of the {summary['touching_pairs']} touching "
               "deposit pairs rest inside each other (centres down to "
               f"{summary['closest_centres'] / sc.droplet.radius:.2f} R apart, 2 R touching)"
               if summary.get("overlapping_pairs") else "")
+    enough = clearing_interval(sc)
+    advice = (f"release fewer (numerics.release_interval = {enough} or more)" if enough
+              else "no release interval of this run separates them")
     return (f"droplets leave the dispenser {1e3 * spacing:.3g} mm apart (median), closer "
             f"than their diameter of {1e3 * diameter:.3g} mm: they overlap in flight, "
-            f"which the interactions and contacts of spheres do not describe{inside}; "
-            f"release fewer (numerics.release_interval = {enough} or more)")
+            f"which {' and '.join(laws)} do not describe{inside}; {advice}")
+
+
+def clearing_interval(scenario: Scenario, margin: float = 1.1) -> int | None:
+    """The smallest ``numerics.release_interval`` at which the droplets leave the
+    dispenser ``margin`` diameters apart or more (:func:`droplet_spacing`), or None when
+    none that still releases two droplets does.
+
+    The spacing grows with the interval, though not in proportion (gravity adds its
+    square): doubling finds an interval that clears, bisection the smallest.
+    """
+    need = margin * 2.0 * scenario.droplet.radius
+    longest = scenario.numerics.release_steps // 2  # the longest that releases two
+
+    def spacing(k: int) -> float:
+        return droplet_spacing(scenario.with_overrides({"numerics.release_interval": k}))
+
+    low = scenario.numerics.release_interval
+    if spacing(low) >= need:
+        return low
+    high = low
+    while spacing(high) < need:
+        if high >= longest:
+            return None
+        low, high = high, min(2 * high, longest)
+    while high - low > 1:
+        middle = (low + high) // 2
+        if spacing(middle) < need:
+            low = middle
+        else:
+            high = middle
+    return high
 
 
 def droplet_properties(scenario: Scenario) -> DropletProperties:

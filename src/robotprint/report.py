@@ -700,8 +700,13 @@ def _many_body(report: Report, context: dict) -> None:
     g = float(np.linalg.norm(sc.fields.gravity))
     ratio = many.deposits.peak_interaction[many.landed] / g
     report.heading("The assignment's printer with interactions and deposited charge", 3)
+    apart = droplet_spacing(sc)
     report.text(
-        f"{many.count} droplets of {props.charge:.3g} C (scheme rk4). The Coulomb "
+        f"{many.count} droplets of {props.charge:.3g} C (scheme rk4), leaving the dispenser "
+        f"{1e3 * apart:.2g} mm apart, {apart / (2 * sc.droplet.radius):.2g} of their "
+        "diameter: they fly inside each other, which point charges do not describe, so "
+        "this run tells how weak the assignment's charges are rather than how such "
+        "droplets print. The Coulomb "
         f"acceleration a droplet gets from the others and from the deposits is at most "
         f"{ratio.max():.2g} of gravity (median over droplets of each one's largest: "
         f"{np.median(ratio):.2g}), so the print barely changes: landing points move by "
@@ -752,7 +757,7 @@ def _many_body(report: Report, context: dict) -> None:
         f"numerics.duration={passes * 2 * np.pi / 10.0:.6f}", "physics.deposition=stack",
         "physics.interactions=coulomb", "numerics.settling_time=0.4"])
     built = rp.simulate(ring)
-    apart = droplet_spacing(ring)
+    apart = droplet_spacing(ring)  # the ring's
     s = built.deposits.summary()
     report.heading(f"A ring printed {passes} times", 3)
     report.text(
