@@ -909,6 +909,12 @@ def test_a_set_of_a_free_parameter_is_named_where_no_optimizer_uses_its_value(tm
     assert proc.returncode == 0, proc.stderr
     assert [w for w in proc.stderr.splitlines() if "warning" in w] == [
         f"robotprint: warning: {_unused_overrides(design, sets[:1], 'ga', 'part2')[0]}"]
+    assert " (no refinement); " in proc.stdout  # --no-refine: no 'before refinement'
+    proc = run("optimize", "part2", "--target", str(course_npz), "--generations", "3",
+               "--out", str(tmp_path / "r"))
+    best = json.loads((tmp_path / "r" / "best.json").read_text())
+    assert proc.returncode == 0 and best["refined"], proc.stderr
+    assert f" (before refinement {best['cost_before_refinement']:.3e}); " in proc.stdout
 
 
 def test_the_best_line_gives_a_tables_range_not_its_every_entry(tmp_path):

@@ -442,6 +442,9 @@ def test_the_command_line_shapes_a_target_and_runs_the_gradient(tmp_path):
     assert best["optimizer"] == "gradient" and len(best["starts"]) == 2
     assert best["cost"] <= min(s["cost_before"] for s in best["starts"])
     assert best["total_charge"] > 0
+    # the console names the Pi it started from as the first start's, not a refinement's
+    assert (f"cost Pi = {best['cost']:.3e} (at the first start "
+            f"{best['starts'][0]['cost_before']:.3e}); ") in done.stdout
     for name in ("top.csv", "history.csv", "convergence.png", "pattern.png", "charges.png"):
         assert (out / name).is_file(), name
     resumed = run("optimize", str(design), "--target", str(target), "--optimizer", "gradient",

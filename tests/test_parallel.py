@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import robotprint as rp
+from robotprint import plots
 from robotprint.design.space import load_design
 from robotprint.parallel import KILL_ONCE
 
@@ -85,6 +86,34 @@ def test_pruning_leaves_the_ga_unchanged(case):
     assert h_pruned["pruned"].sum() > 0 and h_plain["pruned"].sum() == 0
     # a pruned string counts at its partial cost, a lower bound of the true one
     assert np.all(h_pruned["mean_population"] <= h_plain["mean_population"] + 1e-15)
+    label = plots.convergence(pruned.history).axes[0].get_legend_handles_labels()[1][2]
+    assert label.startswith("mean of population (a lower bound")
+    # top.csv holds exact costs only: each the Pi of its design, recomputed here
+    design, target, _ = case
+    assert len(pruned.top) >= design.spec.ga.parents
+    for values, cost in pruned.top:
+        x = np.array([values[n] for n in design.space.names])
+        landing = rp.simulate(design.space.apply(design.scenario, x)).landing_position
+        assert cost == pytest.approx(rp.cost(landing, target), rel=1e-12, abs=0)
+
+
+def test_the_pattern_figure_draws_the_best_designs_bed(case, monkeypatch):
+    """pattern.png drew the scenario's pixel charge where the charge is a scalar
+    parameter of the design, not the best design's."""
+    import robotprint.design.optimize as optimize_module
+
+    drawn = []
+    original = optimize_module.plots.pattern_over_target
+
+    def capture(landing, target, scenario, **kwargs):
+        drawn.append(scenario)
+        return original(landing, target, scenario, **kwargs)
+
+    monkeypatch.setattr(optimize_module.plots, "pattern_over_target", capture)
+    result, best, _ = _run(case, "drawn", "serial", generations=2)
+    (scenario,) = drawn
+    assert scenario.bed.pixel_charge == best["design"]["bed.pixel_charge"]
+    assert scenario.bed.pixel_charge != case[0].scenario.bed.pixel_charge
 
 
 def test_single_precision_field_moves_landing_points_by_less_than_1e_8(assignment):

@@ -500,8 +500,15 @@ def optimize(
 
     result = _work(task, folder, interrupted)
     typer.echo(f"best: {_best_values(result.design, loaded.space, out)}")
-    typer.echo(f"cost Pi = {result.cost:.3e} "
-               f"(before refinement {result.cost_before_refinement:.3e}); "
+    if optimizer == "gradient":
+        before = f"at the first start {result.cost_before_refinement:.3e}"
+    elif optimizer == "hybrid":
+        before = f"after the first stage {result.cost_before_refinement:.3e}"
+    elif result.refinements:
+        before = f"before refinement {result.cost_before_refinement:.3e}"
+    else:
+        before = "no refinement"
+    typer.echo(f"cost Pi = {result.cost:.3e} ({before}); "
                f"{result.evaluations} evaluations in {result.wall_time:.2f} s "
                f"({result.designs_per_second:.0f} designs/s, {executor}); wrote {out}/")
     for line in result.warnings:

@@ -259,13 +259,18 @@ def convergence(history: dict[str, np.ndarray], title: str = "GA convergence",
                 refined: float | None = None) -> Figure:
     """Cost of the best design, mean of the parents and mean of the population per
     generation; with ``refined``, the cost after the refinement as a marker and a dotted
-    line at the last generation, labelled "after refinement"."""
+    line at the last generation, labelled "after refinement". Where strings were dropped
+    early (``history["pruned"]``), their costs are lower bounds, and so is the
+    population's mean: its label says so."""
     fig = new_figure(figsize=(6.4, 4.6), layout="constrained")
     ax = fig.subplots()
     gen = history["generation"]
+    pruned = np.any(np.asarray(history.get("pruned", [0])) > 0)
     ax.semilogy(gen, history["best"], "b-", label="best design")
     ax.semilogy(gen, history["mean_parents"], "g-", label="mean of parents")
-    ax.semilogy(gen, history["mean_population"], "r-", label="mean of population")
+    ax.semilogy(gen, history["mean_population"], "r-",
+                label="mean of population" + (" (a lower bound: strings dropped early "
+                                              "count their partial cost)" if pruned else ""))
     _cost_axes(ax, gen[-1], refined, history["best"])
     ax.set_title(title, fontsize=9)
     return fig

@@ -54,6 +54,9 @@ class GAState:
     evaluations: int
     history: dict[str, list[float]] = field(default_factory=dict)
     best_of_generation: list[list[float]] = field(default_factory=list)
+    #: (S,) whether each cost is exact (False: a string dropped early, its cost a lower
+    #: bound); None where not known (a state read from a checkpoint)
+    exact: np.ndarray | None = None
 
     def to_json(self, digest: str) -> str:
         """The state as JSON text; an infinite cost (a design that cannot be scored) is
@@ -234,7 +237,12 @@ def checkpoint_text(path: Path, words: Words = CLI) -> str:
 
 @dataclass
 class GAResult:
-    """The outcome of a GA run: the final ranked population and the history."""
+    """The outcome of a GA run: the final ranked population and the history.
+
+    ``exact`` (S,) marks the costs that are exact; the others are the lower bounds of
+    strings dropped early (``ga.prune``), which cannot rank among the parents. Where a
+    run was resumed after its last generation, only the parents' are known exact.
+    """
 
     population: np.ndarray
     costs: np.ndarray
@@ -242,6 +250,7 @@ class GAResult:
     evaluations: int
     generations: int
     top_history: np.ndarray  # (generations, 4): costs of the top four each generation
+    exact: np.ndarray
 
 
 def run_ga(
@@ -285,22 +294,26 @@ def run_ga(
         population = space.lower + space.width * rng.random((size, space.size))
         costs = problem.evaluate(population)
         state = _ranked(GAState(1, population, costs, space.lower.copy(), space.upper.copy(),
-                                {}, size, {c: [] for c in HISTORY_COLUMNS}, []))
+                                {}, size, {c: [] for c in HISTORY_COLUMNS}, [],
+                                np.ones(size, dtype=bool)))
         _record(state, parents, start, rng)
         _save(state, checkpoint, digest)
         if on_generation:
             on_generation(state)
     while state.generation < settings.generations and state.costs[0] >= settings.tolerance:
         population = _breed(state, parents, children, size, settings, rng, space)
+        dropped = np.zeros(size - parents, dtype=bool)
         if settings.prune:
-            fresh, pruned = _evaluate_pruned(problem, population, state.costs, parents,
-                                             children)
+            fresh, dropped = _evaluate_pruned(problem, population, state.costs, parents,
+                                              children)
         else:
-            fresh, pruned = problem.evaluate(population[parents:]), 0
+            fresh = problem.evaluate(population[parents:])
+        pruned = int(dropped.sum())
         costs = np.concatenate([state.costs[:parents], fresh])
         state = _ranked(GAState(state.generation + 1, population, costs, state.lower,
                                 state.upper, {}, state.evaluations + fresh.size, state.history,
-                                state.best_of_generation))
+                                state.best_of_generation,
+                                np.concatenate([np.ones(parents, dtype=bool), ~dropped])))
         if settings.restart_every and state.generation % settings.restart_every == 0:
             half = 0.5 * (state.upper - state.lower) * settings.restart_shrink
             best = state.population[0]
@@ -311,29 +324,35 @@ def run_ga(
         if on_generation:
             on_generation(state)
     history = {k: np.asarray(v) for k, v in state.history.items()}
+    exact = state.exact
+    if exact is None:  # resumed after its last generation: the parents' are exact
+        exact = np.arange(size) < parents
     return GAResult(state.population, state.costs, history, state.evaluations,
-                    state.generation, np.asarray(state.best_of_generation))
+                    state.generation, np.asarray(state.best_of_generation), exact)
 
 
 def _evaluate_pruned(problem: Problem, population: np.ndarray, costs: np.ndarray,
-                     parents: int, children: int) -> tuple[np.ndarray, int]:
-    """Evaluate children, then fresh strings, each against the tightest exact bound.
+                     parents: int, children: int) -> tuple[np.ndarray, np.ndarray]:
+    """Evaluate children, then fresh strings, each against the tightest exact bound;
+    returns their costs and which were dropped early (their costs lower bounds).
 
     A string can become a parent only if its cost is below the P-th best cost known so
     far in this generation: first the parents', then the parents' and children's.
     """
     bound = float(costs[parents - 1])
     kids = problem.evaluate(population[parents:parents + children], bound=bound)
-    pruned = int(np.sum(problem.last_pruned))
+    dropped = np.asarray(problem.last_pruned, dtype=bool)
     bound = float(np.sort(np.concatenate([costs[:parents], kids]))[parents - 1])
     fresh = problem.evaluate(population[parents + children:], bound=bound)
-    pruned += int(np.sum(problem.last_pruned))
-    return np.concatenate([kids, fresh]), pruned
+    dropped = np.concatenate([dropped, np.asarray(problem.last_pruned, dtype=bool)])
+    return np.concatenate([kids, fresh]), dropped
 
 
 def _ranked(state: GAState) -> GAState:
     order = np.argsort(state.costs, kind="stable")
     state.population, state.costs = state.population[order], state.costs[order]
+    if state.exact is not None:
+        state.exact = state.exact[order]
     return state
 
 

@@ -448,7 +448,8 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
                             resume=resume, digest=digest, on_generation=on_generation)
         finally:
             bar.close()
-        population, costs = result.population, result.costs
+        # strings dropped early carry lower bounds, not costs: no start, no top.csv row
+        population, costs = result.population[result.exact], result.costs[result.exact]
         history, top_history = result.history, result.top_history
         resumed = result.evaluations - problem.evaluations  # done before a resume
         problem.evaluations = result.evaluations
@@ -638,8 +639,11 @@ def write_outputs(result: OptimizeResult, design: Design, seed: int, optimizer: 
             history, first_stage=result.history or None,
             title=f"{design.spec.name}: {optimizer} convergence"), folder / "convergence.png")
     best_x = np.array([result.design[n] for n in names])
-    shown = design.space.apply(design.scenario, best_x) if design.space.arrays else \
-        design.scenario
+    # the best design's bed, its charge a parameter or not; the free-fall model's pixels
+    # do not act, and are drawn so
+    shown = design.space.apply(design.scenario, best_x)
+    if model == "freefall":
+        shown = shown.with_overrides({"physics.electric": "off"})
     plots.save(plots.pattern_over_target(
         result.problem.landing(best_x), result.problem.target, shown,
         title=f"{design.spec.name}: best design (Pi = {result.cost:.3g}) over the target"),
