@@ -542,14 +542,13 @@ def _unused_overrides(design: Any, overrides: list[str], optimizer: str,
     whose first start is the value clipped into the box. ``name``: the design as given
     on the command line."""
     from robotprint.design.space import free_parameters_overridden
-    from robotprint.scenario import _split_key, design_names
+    from robotprint.scenario import design_names, field_value
 
     space = design.space
     tables = {spec.name: spec for spec in space.arrays}
     where = "the design's [parameters]" + (f" (the preset's file: robotprint show {name})"
                                            if name in design_names() else "")
     hold = f"to hold it, take it out of {where}"
-    resolved = design.scenario.to_dict()
     lines = []
     for key, names in free_parameters_overridden(space, overrides):
         table = next((spec for t, spec in tables.items()
@@ -562,15 +561,11 @@ def _unused_overrides(design: Any, overrides: list[str], optimizer: str,
                          f"no optimizer reads the value given ({how}); {hold}")
             continue
         columns = [space.names.index(n) for n in names]
-        values = []
-        for n in names:
-            value: Any = resolved
-            for token in _split_key(n):
-                value = value[token]
-            values.append(float(value))
+        values = [field_value(design.scenario, n) for n in names]
         low, high = space.lower[columns], space.upper[columns]
         outside = "; ".join(f"{n} = {v:g} lies outside [{lo:g}, {hi:g}]" for n, v, lo, hi in
-                            zip(names, values, low, high, strict=True) if not lo <= v <= hi)
+                            zip(names, values, low, high, strict=True)
+                            if isinstance(v, float) and not lo <= v <= hi)
         if optimizer == "gradient":
             if outside:
                 lines.append(f"--set {key}: {outside}, so the gradient optimizer's first "

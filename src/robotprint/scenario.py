@@ -1011,6 +1011,14 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key, value
 
 
+def field_value(scenario: Scenario, key: str) -> Any:
+    """The value of a scenario's field named as for ``--set`` (``"arm.rates[0]"``)."""
+    value: Any = scenario.to_dict()
+    for token in _split_key(key):
+        value = value[token]
+    return value
+
+
 def set_path(data: dict[str, Any], key: str, value: Any) -> None:
     """Set ``data[section][key][i]...`` from a dotted, indexed key, in place.
 

@@ -125,12 +125,12 @@ def first_start(space: DesignSpace, scenario: Any) -> np.ndarray:
     """The design's own start: each scalar at the scenario's value (clipped into its box;
     the box's middle where the scenario has no single number there), each table at its
     ``start``."""
-    from robotprint.design.sensitivity import _value
+    from robotprint.scenario import field_value
 
     x = 0.5 * (space.lower + space.upper)
     for i in space.scalar_columns:
         try:
-            value = _value(scenario, space.names[i])
+            value = field_value(scenario, space.names[i])
         except (KeyError, IndexError, TypeError):
             continue
         if isinstance(value, int | float) and not isinstance(value, bool):

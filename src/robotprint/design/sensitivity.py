@@ -49,7 +49,7 @@ from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.physics.kinematics import tip_offset, tip_velocity
 from robotprint.physics.model import Model, ModelArrays, pack
 from robotprint.physics.registry import composition
-from robotprint.scenario import Scenario
+from robotprint.scenario import Scenario, field_value
 
 #: Scalars that act only through the release states (exact complex-step derivatives).
 KINEMATIC = {"arm.base": 0, "arm.link_lengths": 1, "arm.initial_angles": 2, "arm.rates": 3,
@@ -257,7 +257,7 @@ class Derivatives:
                 weights: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
         """d(packed parameters), d(field factor) and d(release states) in one scalar,
         by a fourth-order central difference of the packing."""
-        value = float(_value(case, name))
+        value = float(field_value(case, name))
         step = PACK_STEP * max(abs(value), 1e-300) if value != 0.0 else PACK_STEP
         rows, factors, states = [], [], []
         for k in (2, 1, -1, -2):
@@ -290,15 +290,6 @@ def _kinematic(name: str) -> tuple[str | None, int]:
     if field in KINEMATIC and index.endswith("]") and index[:-1].isdigit():
         return field, int(index[:-1])
     return None, -1
-
-
-def _value(scenario: Scenario, name: str) -> Any:
-    from robotprint.scenario import _split_key
-
-    value: Any = scenario.to_dict()
-    for token in _split_key(name):
-        value = value[token]
-    return value
 
 
 def _pixels(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
