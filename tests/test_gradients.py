@@ -239,6 +239,28 @@ def test_a_mask_and_its_charge_together(tmp_path):
         assert min(errors) < 1e-5, errors
 
 
+def test_the_hybrids_first_stage_hands_on_exact_costs_only(tmp_path):
+    """With ``ga.prune`` the GA drops strings at a lower bound of their cost; the first
+    stage's population, from which the gradient's starts are drawn, holds only designs
+    whose costs are exact: each is recomputed here by a forward run."""
+    design = _small_bed(tmp_path, parameters='"extrusion.velocity[1]" = [-1.6, -0.8]\n'
+                        '"bed.pixel_charge" = {bounds = [-1.6e-4, 0.0], start = -8e-5}',
+                        gradient='starts = 1\nmax_iterations = 1\n[hybrid]\nfirst = "ga"\n'
+                        '[ga]\npopulation = 8\nparents = 2\ngenerations = 4\n'
+                        'tolerance = 0.0\nprune = true')
+    truth = np.concatenate([[-1.0], np.full(9, -6e-5)])
+    target = _made_by(design, truth)
+    out = tmp_path / "pruned"
+    rp.optimize(design, target, optimizer="hybrid", seed=1, out=out)
+    first = json.loads((out / "checkpoint.json").read_text())["first_stage"]
+    history = np.genfromtxt(out / "first-stage.csv", delimiter=",", names=True)
+    assert history["pruned"].sum() > 0  # the GA did drop strings
+    assert 2 <= len(first["population"]) <= 8
+    for x, value in zip(first["population"], first["costs"], strict=True):
+        landing = rp.simulate(design.space.apply(design.scenario, np.array(x)))
+        assert value == pytest.approx(rp.cost(landing.landing_position, target), rel=1e-12)
+
+
 def test_the_hybrid_searches_the_scalars_then_the_gradient_all(tmp_path):
     design = _small_bed(tmp_path, parameters='"extrusion.velocity[1]" = [-1.6, -0.8]\n'
                         '"bed.pixel_charge" = {bounds = [-1.6e-4, 0.0], start = -8e-5}',
