@@ -90,7 +90,9 @@ def _check_seed(seed: int) -> None:
 
 
 def _echo_summary(prefix: str, summary: dict) -> None:
-    outcomes = ", ".join(f"{v} {k}" for k, v in summary["outcomes"].items())
+    from robotprint.results import outcomes_text
+
+    outcomes = outcomes_text(summary["outcomes"])
     landed = ("none landed, so no mean flight time or spread"
               if summary["mean_flight_time"] is None else
               f"mean flight time {summary['mean_flight_time']:.4f} s; "
@@ -520,16 +522,14 @@ def _best_values(design: dict[str, float], space: Any, out: Path) -> str:
     every entry being in best.json."""
     from robotprint.design.space import element_names
 
-    tables = [spec.name for spec in space.arrays]
     parts = []
     for name, value in design.items():
-        table = next((t for t in tables if name.startswith(f"{t}[")), None)
+        table = space.table_of(name)
         if table is None:
             parts.append(f"{name} = {value:.10g}")
         elif name.endswith("[0][0]"):
-            entries = np.array([design[entry]
-                                for entry in element_names(table, space.array(table).n)])
-            parts.append(f"{table}: {entries.size} entries from {entries.min():.4g} to "
+            entries = np.array([design[entry] for entry in element_names(table.name, table.n)])
+            parts.append(f"{table.name}: {entries.size} entries from {entries.min():.4g} to "
                          f"{entries.max():.4g} (each in {out / 'best.json'})")
     return ", ".join(parts)
 
@@ -545,14 +545,12 @@ def _unused_overrides(design: Any, overrides: list[str], optimizer: str,
     from robotprint.scenario import design_names, field_value
 
     space = design.space
-    tables = {spec.name: spec for spec in space.arrays}
     where = "the design's [parameters]" + (f" (the preset's file: robotprint show {name})"
                                            if name in design_names() else "")
     hold = f"to hold it, take it out of {where}"
     lines = []
     for key, names in free_parameters_overridden(space, overrides):
-        table = next((spec for t, spec in tables.items()
-                      if names[0] == t or names[0].startswith(f"{t}[")), None)
+        table = space.table_of(names[0])
         if table is not None:
             how = (f"the table starts from its start, {table.start:g}"
                    if optimizer in ("gradient", "hybrid") else

@@ -44,6 +44,7 @@ from robotprint.freefall import DERIVATION
 from robotprint.integrate.status import FAILED
 from robotprint.physics.electrostatics import EPSILON_0
 from robotprint.progress import Progress
+from robotprint.results import outcomes_text
 from robotprint.tolerance import tolerance_study
 
 TRUTH_EXAMPLE = {"arm.rates[0]": 10.0, "arm.rates[1]": 1.0, "arm.rates[2]": 10.0,
@@ -514,8 +515,7 @@ def _errata(report: Report, context: dict) -> None:
     wrong = (sc.bed.pixel_charge - props.charge) / props.charge  # (q_p - q_i) as a product
     lost = rp.simulate(sc.with_overrides({"bed.pixel_charge": wrong}))
     d = shift(lost.landing_position)[lost.landed]
-    outcomes = ", ".join(f"{count} {name}" for name, count in
-                         lost.summary()["outcomes"].items())
+    outcomes = outcomes_text(lost.summary()["outcomes"])
     failed = lost.status == FAILED
     if d.size:
         effect = (f"mean landing shift {d.mean():.4f} m of the {d.size} that land, mean "
@@ -729,8 +729,7 @@ def _many_body(report: Report, context: dict) -> None:
     peak = crowd.deposits.peak_interaction[crowd.landed] / g
     report.heading("Droplets charged near their Rayleigh limit", 3)
     outcomes = "; ".join(
-        f"{name}: " + ", ".join(f"{count} {what}" for what, count in
-                                run.summary()["outcomes"].items())
+        f"{name}: " + outcomes_text(run.summary()["outcomes"])
         + f", {100 * run.on_bed.mean():.0f}% inside the pixel square"
         for name, run in (("with interactions", crowd), ("without", alone)))
     report.text(

@@ -40,6 +40,11 @@ RESULT_ARRAYS = {
 }
 
 
+def outcomes_text(outcomes: dict[str, int]) -> str:
+    """``Result.summary()["outcomes"]`` in words: "2990 landed, 10 not landed in time"."""
+    return ", ".join(f"{count} {name}" for name, count in outcomes.items())
+
+
 @dataclass
 class Result:
     """The outcome of one simulation. Array shapes and units: :data:`RESULT_ARRAYS`.

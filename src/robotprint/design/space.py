@@ -321,6 +321,11 @@ class DesignSpace:
         """The table parameter called ``name``, if the space has it."""
         return next((a for a in self.arrays if a.name == name), None)
 
+    def table_of(self, name: str) -> ArraySpec | None:
+        """The table parameter whose entry ``name`` is (``"bed.pixel_charge[2][3]"``), or
+        None for a scalar parameter."""
+        return next((a for a in self.arrays if name.startswith(f"{a.name}[")), None)
+
     def rounded(self, x: np.ndarray) -> np.ndarray:
         """The design with a relaxed mask rounded to off (0) and on (1) at 1/2."""
         x = np.array(x, dtype=float)
