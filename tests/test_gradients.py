@@ -239,6 +239,49 @@ def test_a_mask_and_its_charge_together(tmp_path):
         assert min(errors) < 1e-5, errors
 
 
+def test_a_spent_least_squares_start_counts_what_it_evaluated():
+    """Near a minimum, more damping can leave a trial step the same bits as the trial
+    before; that one is not evaluated again, and the message says how many were. The
+    stand-in model lands one droplet at (1 + r1(u), r2(u), 0) against the target (1, 0, 0)
+    with r1 = a + b u + c u^2, r2 = 0.3 (u - 0.5), which repeats a trial at its 8th."""
+    from types import SimpleNamespace
+
+    a, b, c = -0.3856039888321028, 4.099390411649058, -1.9955840204598405
+
+    class Stand:
+        evaluations = 0
+        target = np.array([[1.0, 0.0, 0.0]])
+
+        def jacobians(self, x):
+            u = x[0, 0]
+            landing = np.array([[[1.0 + a + b * u + c * u * u, 0.3 * (u - 0.5), 0.0]]])
+            slope = np.array([[[[b + 2.0 * c * u], [0.3], [0.0]]]])
+            return SimpleNamespace(landing=landing, jacobian=slope)
+
+    space = SimpleNamespace(lower=np.zeros(1), width=np.ones(1), size=1)
+    designs = []
+
+    def run(budget):
+        seen = {"count": 0, "iteration": 0}
+
+        def note(x, pi, value):
+            seen["count"] += 1
+            designs.append(float(x[0]))
+
+        stand = Stand()
+        message = gradient_module._least_squares(
+            stand, stand, space, SimpleNamespace(max_iterations=budget),
+            np.array([0.64718951]), seen, note)
+        return message, seen["count"]
+
+    message, count = run(10)
+    assert count == len(set(designs)) == 9  # the solver's 10 trials, one repeated
+    assert message == ("gradient.max_iterations = 10 trials spent, 9 evaluations: 1 trial "
+                       "repeated the design before, whose evaluation served")
+    designs.clear()
+    assert run(6) == ("gradient.max_iterations = 6 evaluations spent", 6)
+
+
 def test_the_hybrids_first_stage_hands_on_exact_costs_only(tmp_path):
     """With ``ga.prune`` the GA drops strings at a lower bound of their cost; the first
     stage's population, from which the gradient's starts are drawn, holds only designs

@@ -50,6 +50,12 @@ def test_report_files_and_numbers(quick_report):
     assert "| Pi | from |" in md and "| the refinement |" in md
     # the bed's design gives its net charge, not the magnitudes' sum under that name
     assert "the net charge is" in md and "the total charge is" not in md
+    # CMA-ES's and the GA's budget there is counted from the gradient's evaluations (a
+    # one-sided difference Jacobian's forward runs), not timed, so no machine changes it
+    budget, each = map(int, re.search(
+        r"budget of (\d+) forward evaluations, .*? \((\d+) each\)", md).groups())
+    (row,) = [line for line in md.splitlines() if line.startswith("| gradient: least squares")]
+    assert budget == max(40, int(row.split("|")[3]) * each) and each == 101
     assert len(list((quick_report / "figures").glob("*landing-temperature.png"))) == 2
     # every caption says what the colours mean
     for line in md.splitlines():

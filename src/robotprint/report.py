@@ -802,7 +802,9 @@ def _bed_design(report: Report, context: dict) -> None:
         problem.evaluate(start[None])
     forward = (time.perf_counter() - t0) / repeats
     no_field = rp.cost(rp.simulate(sc, field=False).landing_position, target)
-    budget = max(40, int(best.wall_time / forward))  # the gradient's wall time
+    # as many forward runs as a one-sided difference Jacobian would need at each of the
+    # gradient's evaluations: a budget that no machine's speed changes
+    budget = max(40, best.evaluations * (space.size + 1))
     lbfgs = rp.optimize(design.with_settings(gradient={"method": "lbfgsb",
                                                        "max_iterations": 4 if quick else 150}),
                         target, optimizer="gradient", seed=seed)
@@ -835,8 +837,10 @@ def _bed_design(report: Report, context: dict) -> None:
         f"the landing points with their {space.size}-column Jacobian took "
         f"{each:.2f} s, {each / forward:.0f} times one forward evaluation "
         f"({forward * 1e3:.1f} ms). CMA-ES and the GA ran on the same problem with a budget "
-        f"of {budget} evaluations, as many forward evaluations as the gradient's wall time "
-        "allows (their own wall times are in the table). A short gradient run before "
+        f"of {budget} forward evaluations, as many as a one-sided difference Jacobian "
+        f"would take at the gradient's {best.evaluations} evaluations ({space.size + 1} "
+        "each), a budget that no machine's speed changes (their own wall times are in "
+        "the table). A short gradient run before "
         "them compiled the kernels, so no time here includes a compilation.")
     report.table(["design", "Pi", "evaluations", "wall time [s]"], [
         ["the field off", f"{no_field:.4f}", "1", "-"],

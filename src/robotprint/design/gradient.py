@@ -314,9 +314,17 @@ def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpac
         return last["jacobian"]
 
     _, _, reason = bounded_least_squares(residuals, jacobian, u0, settings.max_iterations)
-    if reason == "the evaluations are spent":
-        return f"gradient.max_iterations = {settings.max_iterations} evaluations spent"
-    return reason
+    if reason != "the evaluations are spent":
+        return reason
+    spent = f"gradient.max_iterations = {settings.max_iterations}"
+    repeated = settings.max_iterations - seen["count"]
+    if repeated <= 0:
+        return f"{spent} evaluations spent"
+    # near a minimum more damping can leave a trial step the same bits as the last one,
+    # which the solver counts and `evaluate` does not run again
+    return (f"{spent} trials spent, {seen['count']} evaluations: {repeated} "
+            f"{'trial repeated' if repeated == 1 else 'trials repeated'} the design "
+            "before, whose evaluation served")
 
 
 def _total_limit(space: DesignSpace, spec: Any) -> dict[str, Any]:
