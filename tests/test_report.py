@@ -46,6 +46,11 @@ def test_report_files_and_numbers(quick_report):
         r"(\d+) ([a-z ]+?)(?:, | of 3000 \|$)", e5.split("outcomes: ")[1]))
     assert sum(counts.values()) == 3000, e5
     assert ("no droplet lands" in e5) == ("landed" not in counts)
+    # the design search's top designs: as many as the table lists (pruned strings are not)
+    lines = md.splitlines()
+    (at,) = [i for i, line in enumerate(lines) if line.startswith("The top ")]
+    table = [line for line in lines[at - 13:at] if line.startswith("| ")]
+    assert lines[at].startswith(f"The top {len(table) - 1} designs found") and len(table) > 1
     # Part 2's best four say which came from the refinement
     assert "| Pi | from |" in md and "| the refinement |" in md
     # the bed's design gives its net charge, not the magnitudes' sum under that name
@@ -62,6 +67,13 @@ def test_report_files_and_numbers(quick_report):
         if line.startswith("*") and line.endswith("*") and "Figure" in line:
             assert any(w in line for w in ("Colour", "colour", "red", "blue")), line
     assert "../shared" not in md and "ERRATA.md" not in md
+    # every table is also a CSV file, in order, with the cells the report prints
+    tables = sorted((quick_report / "tables").iterdir())
+    assert len(tables) == sum(line.startswith("|---|") for line in md.splitlines()) >= 10
+    assert tables[-1].name == f"{len(tables):02d}-run-time-quick-run.csv"
+    timed = tables[-1].read_text().splitlines()
+    assert timed[0] == "section,wall time [s]" and timed[-1].startswith("total,")
+    assert f"| {timed[-1].replace(',', ' | ')} |" in md
     for heading in ("The worked example", "The design search", "Part 1", "Part 2", "Errata",
                     "Fault tolerance", "Many-body printing", "A ring printed 2 times",
                     "A large bed", "Designing the bed", "Run time"):
@@ -182,3 +194,24 @@ def test_the_best_four_name_a_design_the_refinement_kept_as_the_gas():
     kept = Refinement(a, a, 0.2, 0.2, 10)
     result = type("R", (), {"refinements": [better, kept]})
     assert _refined(result, space) == [space.as_dict(b)]
+
+
+def test_the_reports_tables_are_written_as_csv_in_order(tmp_path):
+    """Each table becomes ``tables/NN-<heading>.csv``, read back by the csv module to the
+    cells given (a comma inside a cell quoted); a file an earlier report left is removed."""
+    import csv
+
+    from robotprint.report import Report
+
+    (tmp_path / "tables").mkdir()
+    (tmp_path / "tables" / "07-stale.csv").write_text("a\n")
+    report = Report(tmp_path)
+    report.heading("1. The worked example: Pi, 3 s")
+    report.table(["design", "Pi"], [["a, b", "0.0562"], ["c", "-"]])
+    report.heading("Run time")
+    report.table(["section", "wall time [s]"], [["total", "1.0"]])
+    report.write()
+    names = sorted(p.name for p in (tmp_path / "tables").iterdir())
+    assert names == ["01-1-the-worked-example-pi-3-s.csv", "02-run-time.csv"]
+    with open(tmp_path / "tables" / names[0], newline="") as stream:
+        assert list(csv.reader(stream)) == [["design", "Pi"], ["a, b", "0.0562"], ["c", "-"]]

@@ -25,10 +25,13 @@ Every number in the text is computed by this run; nothing is fixed prose.
 from __future__ import annotations
 
 import base64
+import csv
 import html
 import importlib
+import io
 import json
 import platform
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -141,7 +144,30 @@ class Report:
         return ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>robotprint report"
                 f"</title><style>{style}</style></head><body>{''.join(body)}</body></html>\n")
 
+    def tables(self) -> dict[str, str]:
+        """Each table as CSV text, by its file name: ``NN-<the heading above it>.csv``,
+        numbered in the report's order, the cells as the report prints them."""
+        out: dict[str, str] = {}
+        heading = "report"
+        for kind, value in self.blocks:
+            if kind == "h":
+                heading = value[1]
+            elif kind == "table":
+                slug = re.sub(r"[^a-z0-9]+", "-", heading.lower()).strip("-")[:48].strip("-")
+                text = io.StringIO()
+                csv.writer(text, lineterminator="\n").writerows([value[0], *value[1]])
+                out[f"{len(out) + 1:02d}-{slug}.csv"] = text.getvalue()
+        return out
+
     def write(self) -> tuple[Path, Path]:
+        """Write report.md, report.html and the tables as CSV files in ``tables/``;
+        returns (report.md, report.html)."""
+        tables = self.tables()
+        for name, text in tables.items():
+            atomic.write_text(self.folder / "tables" / name, text)
+        for old in (self.folder / "tables").glob("[0-9][0-9]-*.csv"):
+            if old.name not in tables:  # an earlier report's, which this one has not
+                old.unlink()
         md, page = self.folder / "report.md", self.folder / "report.html"
         atomic.write_text(md, self.markdown())
         atomic.write_text(page, self.html())
@@ -186,7 +212,8 @@ def reproduce(out: str | Path, target: str | Path | None = None, quick: bool = F
     report.text(f"Made by robotprint {rp.__version__} on "
                 f"{platform.node() or 'this machine'} ({platform.processor() or platform.machine()}"
                 f", Python {platform.python_version()}), {time.strftime('%Y-%m-%d %H:%M')}. "
-                "Every number below is computed by this run.")
+                "Every number below is computed by this run; its tables are also in "
+                "`tables/`, a CSV file each, numbered in order.")
     if quick:
         report.text("**Quick run** (`robotprint reproduce --quick`): reduced budgets (fewer "
                     "GA generations, no refinement in the design search, fewer Monte Carlo samples "
@@ -335,9 +362,12 @@ def _section_ga(report: Report, context: dict) -> None:
     rows = [[i + 1, *(_fmt(values[n], 4) for n in design.space.names), f"{value:.6g}"]
             for i, (values, value) in enumerate(result.top[:10])]
     report.table(["design", *design.space.names, "Pi"], rows)
-    report.text("The top 10 designs found, best first. Each differs from the others by at "
-                "least 1e-9 of its box in some parameter, so several may agree to the digits "
-                "shown: the GA's parents gather about its best.")
+    report.text(f"The top {len(rows)} designs found, best first: at most 10 of the last "
+                "generation's strings and the refinement's designs whose Pi was computed "
+                "whole (pruning, `ga.prune`, stops a poor string at a lower bound of its Pi, "
+                "which is not listed), each at least 1e-9 of its box from the others in some "
+                "parameter. Several may agree to the digits shown: the GA's parents gather "
+                "about its best.")
     context["section_ga"] = result
 
 
@@ -829,7 +859,7 @@ def _bed_design(report: Report, context: dict) -> None:
         f"[{low:g}, {high:g}] C, from {space.arrays[0].start:g} C on every pixel, where Pi = "
         f"{best.cost_before_refinement:.4f} (without the field Pi = {no_field:.4f}). The "
         f"gradient optimizer (`bed-square`: bounded least squares on the landing points with "
-        f"their exact Jacobian) brings Pi to {best.cost:.4f} in {best.evaluations} "
+        f"their exact Jacobian) ends at Pi = {best.cost:.4f} after {best.evaluations} "
         f"evaluations ({best.wall_time:.1f} s); {100 * on_limit:.0f}% of the charges end on "
         f"a limit; the net charge is {charges.sum():.3g} C (the start's "
         f"{space.arrays[0].start * space.size:.3g} C), the sum of the charges' magnitudes "
@@ -839,8 +869,9 @@ def _bed_design(report: Report, context: dict) -> None:
         f"({forward * 1e3:.1f} ms). CMA-ES and the GA ran on the same problem with a budget "
         f"of {budget} forward evaluations, as many as a one-sided difference Jacobian "
         f"would take at the gradient's {best.evaluations} evaluations ({space.size + 1} "
-        "each), a budget that no machine's speed changes (their own wall times are in "
-        "the table). A short gradient run before "
+        "each), a budget that no machine's speed changes; they run whole generations, "
+        "so the counts in the table come near it, and their wall times are there too. "
+        "A short gradient run before "
         "them compiled the kernels, so no time here includes a compilation.")
     report.table(["design", "Pi", "evaluations", "wall time [s]"], [
         ["the field off", f"{no_field:.4f}", "1", "-"],
