@@ -67,6 +67,10 @@ def workdir(tmp_path, monkeypatch):
     # a first row with numbers in it is a broken row, not a header to skip
     (tmp_path / "bad-first.csv").write_text(
         "0.1,0.2,oops\n" + "\n".join(f"{x:.17g},0,{z:.17g}" for x, _, z in points) + "\n")
+    # numbers apart by something else than commas: numpy's savetxt, a spreadsheet's export
+    np.savetxt(tmp_path / "spaces.csv", points)
+    (tmp_path / "semicolons.csv").write_text("x;y;z\n1;0;2\n")
+    (tmp_path / "one-semicolon-row.csv").write_text("1;2;3\n")
     (tmp_path / "nan-header.csv").write_text(  # a header whose third name float() reads
         "x,y,nan\n" + "\n".join(f"{x:.17g},0,{z:.17g}" for x, _, z in points[:5]) + "\n")
     (tmp_path / "not-a-zip.npz").write_bytes(b"\x80\x04 not a zip archive" + bytes(64))
@@ -204,6 +208,8 @@ CASES = [
     (["simulate", "assignment"], "--out"),
     (["show", "assignment", "--set", "numerics.duration=inf"], "numerics.duration"),
     (["show", "part2", "--set", "numerics.duration=1"], "a design preset is shown as its file"),
+    (["show", "nosuch"], "'nosuch' is neither a file nor a preset (scenario presets: "),
+    (["show", "nosuch"], "; design presets: assignment-full, "),
     # ---- optimize -------------------------------------------------------------------------
     (OPT + ["--seed", "-1"], "--seed"),
     (OPT + ["--seed", str(2**40)], "--seed"),
@@ -241,6 +247,13 @@ CASES = [
     (["optimize", "part2", "--target", "target.txt", "--out", "o"], ".mat, .npz or .csv"),
     (["optimize", "part2", "--target", "bad-first.csv", "--out", "o"],
      "line 1: expected three numbers x, y, z, got '0.1,0.2,oops'"),
+    (["optimize", "part2", "--target", "spaces.csv", "--out", "o"],
+     "'spaces.csv' line 1: the values are separated by spaces; a CSV target separates x, "
+     "y, z by commas"),
+    (["optimize", "part2", "--target", "semicolons.csv", "--out", "o"],
+     "line 2: the values are separated by semicolons"),
+    (["optimize", "part2", "--target", "one-semicolon-row.csv", "--out", "o"],
+     "line 1: the values are separated by semicolons"),
     (["optimize", "part2", "--target", "nan-header.csv", "--out", "o"],
      "has 5 droplets, the design releases 3000"),
     (["optimize", "part2", "--target", "not-a-zip.npz", "--out", "o"],
@@ -706,3 +719,15 @@ def test_python_arguments_are_refused_by_name_before_a_folder_is_made(tmp_path):
     with pytest.raises(rp.InputError, match="^overrides: 3 is neither 'section.key=value' nor "
                        r"a \(key, value\) pair$"):
         sc.with_overrides([3])
+
+
+def test_a_string_for_a_number_is_told_to_lose_its_quotes_only_if_it_is_one():
+    import robotprint as rp
+
+    sc = rp.load_scenario("assignment")
+    for given, hint in (("0.002", True), ("abc", False), ("1e-3", True), ("", False)):
+        with pytest.raises(rp.InputError) as err:
+            sc.with_overrides({"droplet.radius": given})
+        message = str(err.value)
+        assert "droplet.radius: must be a number, not a string" in message, message
+        assert ("(write it without quotes)" in message) == hint, message

@@ -713,6 +713,8 @@ def test_a_folder_written_from_python_resumes_on_the_command_line_and_back(tmp_p
     out = tmp_path / "o"
     first = py_optimize(course_npz, out, seed=3, **SHORT)
     assert first.startswith("cost"), first
+    earlier = int(np.genfromtxt(out / "history.csv", delimiter=",", names=True)[
+        "evaluations"][-1])
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "complete" and manifest["identity"]
     assert "robotprint.optimize('part2', seed=3" in manifest["command"]
@@ -722,6 +724,11 @@ def test_a_folder_written_from_python_resumes_on_the_command_line_and_back(tmp_p
                "--seed", "3", "--generations", "4", "--tol", "0", "--no-refine", "--resume")
     assert proc.returncode == 0, proc.stderr
     assert "generation 2 of 4 done" in proc.stdout
+    # the count is the whole run's, the time this call's, and the line says which is which
+    total, this_run = map(int, re.search(r"; (\d+) evaluations \((\d+) in this run\) in ",
+                                         proc.stdout).groups())
+    later = np.genfromtxt(out / "history.csv", delimiter=",", names=True)["evaluations"]
+    assert total == int(later[-1]) and total - this_run == earlier > 0
     assert json.loads((out / "manifest.json").read_text())["status"] == "complete"
     history = np.genfromtxt(out / "history.csv", delimiter=",", names=True)
     assert history["generation"].max() == 4

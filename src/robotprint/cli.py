@@ -510,8 +510,10 @@ def optimize(
         before = f"before refinement {result.cost_before_refinement:.3e}"
     else:
         before = "no refinement"
+    resumed = result.resumed_evaluations
+    this_run = f" ({result.evaluations - resumed} in this run)" if resumed else ""
     typer.echo(f"cost Pi = {result.cost:.3e} ({before}); "
-               f"{result.evaluations} evaluations in {result.wall_time:.2f} s "
+               f"{result.evaluations} evaluations{this_run} in {result.wall_time:.2f} s "
                f"({result.designs_per_second:.0f} designs/s, {executor}); wrote {out}/")
     for line in result.warnings:
         _warn(line)
@@ -753,7 +755,7 @@ def show(
     overrides: SetOption = None,
 ) -> None:
     """Print the fully resolved scenario as TOML, or a design preset's file."""
-    from robotprint.scenario import design_names, read_toml
+    from robotprint.scenario import read_toml
 
     try:
         if scenario in design_names() and not Path(scenario).exists():
@@ -762,6 +764,11 @@ def show(
                                  "scenario with --set, show the scenario it names")
             typer.echo(read_toml(scenario, kind="design")[1].rstrip("\n"))
             return
+        path = Path(scenario)
+        if path.suffix != ".toml" and not path.exists() and scenario not in preset_names():
+            raise InputError(f"scenario: '{scenario}' is neither a file nor a preset "
+                             f"(scenario presets: {', '.join(preset_names())}; design "
+                             f"presets: {', '.join(design_names())})")
         typer.echo(load_scenario(scenario, overrides or []).to_toml())
     except InputError as exc:
         _fail(str(exc))

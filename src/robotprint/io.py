@@ -249,6 +249,11 @@ def _read_csv(path: Path) -> np.ndarray:
         try:
             values = [float(c) for c in cells]
         except ValueError:
+            separator = _other_separator(line)
+            if separator:  # numbers apart, but not by commas (numpy's savetxt: spaces)
+                raise InputError(f"target: '{path}' line {number}: the values are separated "
+                                 f"by {separator}; a CSV target separates x, y, z by "
+                                 "commas") from None
             if not rows and number == _first_line(text) and not any(map(_is_finite, cells)):
                 continue  # a header: no cell is a finite number (a column may be "nan")
             raise InputError(f"target: '{path}' line {number}: expected three numbers "
@@ -265,6 +270,24 @@ def _read_csv(path: Path) -> np.ndarray:
 def _is_finite(cell: str) -> bool:
     try:
         return math.isfinite(float(cell))
+    except ValueError:
+        return False
+
+
+def _other_separator(line: str) -> str:
+    """'semicolons', 'tabs' or 'spaces' where ``line`` (no commas parsed) is numbers
+    apart by those, '' otherwise."""
+    for mark, name in ((";", "semicolons"), ("\t", "tabs"), (None, "spaces")):
+        cells = line.split(mark)
+        if len(cells) > 1 and all(map(_is_number, (c.strip() for c in cells))):
+            return name
+    return ""
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+        return True
     except ValueError:
         return False
 

@@ -842,7 +842,8 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
         if kind in ("float_type", "int_type") and isinstance(given, bool):
             msg += ", not true/false"
         elif kind in ("float_type", "int_type") and isinstance(given, str):
-            msg += ", not a string (write it without quotes)"
+            msg += ", not a string" + (" (write it without quotes)"
+                                       if _reads_as_number(given) else "")
         elif kind == "int_type" and isinstance(given, float):
             msg += ", not a fraction (write it without a decimal point)"
     if kind == "literal_error":
@@ -850,6 +851,15 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
     shown = f" (got {_shown(given)})" if not isinstance(given, dict) and kind != "missing" else ""
     about = f"; field: {info}" if info and kind != "literal_error" else ""
     return f"{loc}: {msg}{shown}{about}" if loc else f"{msg}{shown}"
+
+
+def _reads_as_number(text: str) -> bool:
+    """Whether a string would be a number without its quotes ("0.001", not "abc")."""
+    try:
+        float(text)
+        return True
+    except ValueError:
+        return False
 
 
 def _number(value: Any) -> str:

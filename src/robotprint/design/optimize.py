@@ -90,6 +90,8 @@ class OptimizeResult:
     designs_per_second : float
         The designs this call evaluated (not a resumed run's earlier ones) per second of
         ``wall_time``.
+    resumed_evaluations : int
+        Of ``evaluations``, those a resumed run had done before this call (0 otherwise).
     gradient : robotprint.design.gradient.GradientResult or None
         The gradient optimizer's starts and history (``gradient`` and ``hybrid``).
     cost_relaxed : float or None
@@ -108,6 +110,7 @@ class OptimizeResult:
     top_history: np.ndarray | None = None
     wall_time: float = 0.0
     designs_per_second: float = 0.0
+    resumed_evaluations: int = 0
     warnings: list[str] = field(default_factory=list)
     gradient: Any = None
     cost_relaxed: float | None = None
@@ -527,7 +530,7 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
                              evaluations=problem.evaluations, problem=problem.problem,
                              top_history=top_history, wall_time=wall,
                              designs_per_second=(problem.evaluations - resumed) / wall
-                             if wall > 0 else 0.0,
+                             if wall > 0 else 0.0, resumed_evaluations=resumed,
                              gradient=gradient, cost_relaxed=relaxed, trace=trace)
     outcome.warnings = design_warnings(design, outcome.design, target_meta,
                                        outcome.cost, points)
