@@ -13,6 +13,7 @@ import json
 import math
 import os
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -70,7 +71,8 @@ def workdir(tmp_path, monkeypatch):
     # numbers apart by something else than commas: numpy's savetxt, a spreadsheet's export
     np.savetxt(tmp_path / "spaces.csv", points)
     (tmp_path / "semicolons.csv").write_text("x;y;z\n1;0;2\n")
-    (tmp_path / "one-semicolon-row.csv").write_text("1;2;3\n")
+    (tmp_path / "one-semicolon-row.csv").write_text("1;2;3;\n")
+    (tmp_path / "tabs.csv").write_text("x\ty\tz\n1\t0\t2\n")
     (tmp_path / "nan-header.csv").write_text(  # a header whose third name float() reads
         "x,y,nan\n" + "\n".join(f"{x:.17g},0,{z:.17g}" for x, _, z in points[:5]) + "\n")
     (tmp_path / "not-a-zip.npz").write_bytes(b"\x80\x04 not a zip archive" + bytes(64))
@@ -254,6 +256,8 @@ CASES = [
      "line 2: the values are separated by semicolons"),
     (["optimize", "part2", "--target", "one-semicolon-row.csv", "--out", "o"],
      "line 1: the values are separated by semicolons"),
+    (["optimize", "part2", "--target", "tabs.csv", "--out", "o"],
+     "line 2: the values are separated by tabs"),
     (["optimize", "part2", "--target", "nan-header.csv", "--out", "o"],
      "has 5 droplets, the design releases 3000"),
     (["optimize", "part2", "--target", "not-a-zip.npz", "--out", "o"],
@@ -722,12 +726,20 @@ def test_python_arguments_are_refused_by_name_before_a_folder_is_made(tmp_path):
 
 
 def test_a_string_for_a_number_is_told_to_lose_its_quotes_only_if_it_is_one():
+    """By TOML's rules, which --set's values follow: "1." and ".5" are no TOML numbers
+    (--set reads them as strings, so no quotes were written), "0x10" and "nan" are."""
     import robotprint as rp
 
     sc = rp.load_scenario("assignment")
-    for given, hint in (("0.002", True), ("abc", False), ("1e-3", True), ("", False)):
+    for given, hint in (("0.002", True), ("abc", False), ("1e-3", True), ("", False),
+                        ("1.", False), (".5", False), ("0x10", True), ("nan", True),
+                        ("true", False), ("Infinity", False)):
         with pytest.raises(rp.InputError) as err:
             sc.with_overrides({"droplet.radius": given})
         message = str(err.value)
         assert "droplet.radius: must be a number, not a string" in message, message
         assert ("(write it without quotes)" in message) == hint, message
+    # on the command line: a value that is no TOML number arrives as a string
+    proc = subprocess.run([sys.executable, "-m", "robotprint", "show", "assignment", "--set",
+                           "droplet.radius=1."], capture_output=True, text=True)
+    assert proc.returncode == 2 and "not a string (got '1.')" in proc.stderr, proc.stderr

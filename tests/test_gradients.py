@@ -275,9 +275,10 @@ def test_a_spent_least_squares_start_counts_what_it_evaluated():
         return message, seen["count"]
 
     message, count = run(10)
-    assert count == len(set(designs)) == 9  # the solver's 10 trials, one repeated
-    assert message == ("gradient.max_iterations = 10 trials spent, 9 evaluations: 1 trial "
-                       "repeated the design before, whose evaluation served")
+    assert count == len(set(designs)) == 9  # the solver's 10, one step repeated
+    assert message == ("gradient.max_iterations = 10 spent (the start and 9 trial steps), 9 "
+                       "evaluations: 1 step was the same as the one before, whose "
+                       "evaluation served")
     designs.clear()
     assert run(6) == ("gradient.max_iterations = 6 evaluations spent", 6)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -61,6 +62,13 @@ def test_report_files_and_numbers(quick_report):
         r"budget of (\d+) forward evaluations, .*? \((\d+) each\)", md).groups())
     (row,) = [line for line in md.splitlines() if line.startswith("| gradient: least squares")]
     assert budget == max(40, int(row.split("|")[3]) * each) and each == 101
+    # and the table's counts are that budget's, to a generation (CMA-ES runs generations of
+    # 17 for 100 charges up to the budget's whole twenties; the GA 16 new strings a
+    # generation after its first 20)
+    count = {line.split("|")[1].strip(): int(line.split("|")[3]) for line in md.splitlines()
+             if line.startswith(("| CMA-ES |", "| the GA ("))}
+    assert 20 * (budget // 20) <= count["CMA-ES"] < 20 * (budget // 20) + 17, count
+    assert budget - 16 < count["the GA (20 strings)"] <= budget + 4, count
     assert len(list((quick_report / "figures").glob("*landing-temperature.png"))) == 2
     # every caption says what the colours mean
     for line in md.splitlines():
@@ -74,6 +82,9 @@ def test_report_files_and_numbers(quick_report):
     timed = tables[-1].read_text().splitlines()
     assert timed[0] == "section,wall time [s]" and timed[-1].startswith("total,")
     assert f"| {timed[-1].replace(',', ' | ')} |" in md
+    # the command line's manifest lists them, so --force removes them with the report
+    listed = json.loads((quick_report / "manifest.json").read_text())["files"]
+    assert {f"tables/{t.name}" for t in tables} <= set(listed)
     for heading in ("The worked example", "The design search", "Part 1", "Part 2", "Errata",
                     "Fault tolerance", "Many-body printing", "A ring printed 2 times",
                     "A large bed", "Designing the bed", "Run time"):
@@ -198,20 +209,22 @@ def test_the_best_four_name_a_design_the_refinement_kept_as_the_gas():
 
 def test_the_reports_tables_are_written_as_csv_in_order(tmp_path):
     """Each table becomes ``tables/NN-<heading>.csv``, read back by the csv module to the
-    cells given (a comma inside a cell quoted); a file an earlier report left is removed."""
+    cells given (a comma inside a cell quoted); a user's own file there is kept."""
     import csv
 
     from robotprint.report import Report
 
     (tmp_path / "tables").mkdir()
-    (tmp_path / "tables" / "07-stale.csv").write_text("a\n")
+    (tmp_path / "tables" / "07-mine.csv").write_text("a\n")
     report = Report(tmp_path)
     report.heading("1. The worked example: Pi, 3 s")
     report.table(["design", "Pi"], [["a, b", "0.0562"], ["c", "-"]])
-    report.heading("Run time")
+    report.table(["another"], [["1"]])
+    report.heading("Π: λ")
     report.table(["section", "wall time [s]"], [["total", "1.0"]])
     report.write()
     names = sorted(p.name for p in (tmp_path / "tables").iterdir())
-    assert names == ["01-1-the-worked-example-pi-3-s.csv", "02-run-time.csv"]
+    assert names == ["01-1-the-worked-example-pi-3-s.csv", "02-1-the-worked-example-pi-3-s.csv",
+                     "03-table.csv", "07-mine.csv"]
     with open(tmp_path / "tables" / names[0], newline="") as stream:
         assert list(csv.reader(stream)) == [["design", "Pi"], ["a, b", "0.0562"], ["c", "-"]]

@@ -651,7 +651,7 @@ def _checkpoint_contents(path: Path, loaded: Any, optimizer: str) -> str | None:
 @app.command()
 def reproduce(
     out: Annotated[Path, typer.Option(
-        "--out", metavar="FOLDER", help="folder for report.html, report.md")],
+        "--out", metavar="FOLDER", help="folder for report.html, report.md, figures/ and tables/")],
     target: Annotated[Path | None, typer.Option(
         metavar="FILE", help="Part 2 target (the course's robotprint_data.mat; "
         "`robotprint target course` writes it); made from a known design if absent")] = None,
@@ -755,7 +755,7 @@ def show(
     overrides: SetOption = None,
 ) -> None:
     """Print the fully resolved scenario as TOML, or a design preset's file."""
-    from robotprint.scenario import read_toml
+    from robotprint.scenario import UnknownPresetError, read_toml
 
     try:
         if scenario in design_names() and not Path(scenario).exists():
@@ -764,12 +764,10 @@ def show(
                                  "scenario with --set, show the scenario it names")
             typer.echo(read_toml(scenario, kind="design")[1].rstrip("\n"))
             return
-        path = Path(scenario)
-        if path.suffix != ".toml" and not path.exists() and scenario not in preset_names():
-            raise InputError(f"scenario: '{scenario}' is neither a file nor a preset "
-                             f"(scenario presets: {', '.join(preset_names())}; design "
-                             f"presets: {', '.join(design_names())})")
         typer.echo(load_scenario(scenario, overrides or []).to_toml())
+    except UnknownPresetError as exc:  # show takes a design preset too: name both kinds
+        _fail(str(UnknownPresetError(exc.name, exc.kind, ("scenario", "design"))
+                  if exc.name == scenario else exc))
     except InputError as exc:
         _fail(str(exc))
 

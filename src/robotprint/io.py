@@ -275,16 +275,19 @@ def _is_finite(cell: str) -> bool:
 
 
 def _other_separator(line: str) -> str:
-    """'semicolons', 'tabs' or 'spaces' where ``line`` (no commas parsed) is numbers
-    apart by those, '' otherwise."""
+    """'semicolons', 'tabs' or 'spaces' where ``line`` (whose commas do not part it into
+    numbers) is numbers apart by those, a separator at its end allowed; '' otherwise."""
     for mark, name in ((";", "semicolons"), ("\t", "tabs"), (None, "spaces")):
-        cells = line.split(mark)
-        if len(cells) > 1 and all(map(_is_number, (c.strip() for c in cells))):
+        cells = [c.strip() for c in line.split(mark)]
+        if cells and cells[-1] == "":
+            cells.pop()
+        if len(cells) > 1 and all(map(_is_number, cells)):
             return name
     return ""
 
 
 def _is_number(cell: str) -> bool:
+    """Whether ``float`` reads the cell ("nan" too)."""
     try:
         float(cell)
         return True

@@ -1,12 +1,12 @@
 """``robotprint reproduce``: every figure and table of the module, measured, in one report.
 
-Writes ``report.md`` with its figures in ``figures/`` and a self-contained
-``report.html`` (figures embedded), section by section:
+Writes ``report.md`` with its figures in ``figures/``, a self-contained ``report.html``
+(figures embedded) and its tables as CSV files in ``tables/``, section by section:
 
 1. The module's worked example: deposition snapshots coloured by temperature with and
    without the charged bed, and a zoom on the electrified pattern.
 2. The worked example's design search: the GA on its full model, its convergence and its
-   ten best designs.
+   best designs (up to ten).
 3. The assignment's Part 1 on its printer: the pattern, the tool path, why the pattern
    looks as it does and what the charged bed changes, from measured numbers.
 4. The assignment's Part 2 on the given target (the course's file) or on one it makes.
@@ -145,8 +145,15 @@ class Report:
                 f"</title><style>{style}</style></head><body>{''.join(body)}</body></html>\n")
 
     def tables(self) -> dict[str, str]:
-        """Each table as CSV text, by its file name: ``NN-<the heading above it>.csv``,
-        numbered in the report's order, the cells as the report prints them."""
+        """The report's tables as CSV, in its order.
+
+        Returns
+        -------
+        dict of str to str
+            File name (``NN-<the heading above the table>.csv``, ``NN-table.csv`` under a
+            heading with no ASCII letter or digit) to CSV text: the header, then the rows,
+            each cell as the report prints it.
+        """
         out: dict[str, str] = {}
         heading = "report"
         for kind, value in self.blocks:
@@ -154,20 +161,17 @@ class Report:
                 heading = value[1]
             elif kind == "table":
                 slug = re.sub(r"[^a-z0-9]+", "-", heading.lower()).strip("-")[:48].strip("-")
+                slug = slug or "table"
                 text = io.StringIO()
                 csv.writer(text, lineterminator="\n").writerows([value[0], *value[1]])
                 out[f"{len(out) + 1:02d}-{slug}.csv"] = text.getvalue()
         return out
 
     def write(self) -> tuple[Path, Path]:
-        """Write report.md, report.html and the tables as CSV files in ``tables/``;
-        returns (report.md, report.html)."""
-        tables = self.tables()
-        for name, text in tables.items():
+        """Write report.md, report.html and the tables as CSV files in ``tables/``
+        (:meth:`tables`); returns (report.md, report.html)."""
+        for name, text in self.tables().items():
             atomic.write_text(self.folder / "tables" / name, text)
-        for old in (self.folder / "tables").glob("[0-9][0-9]-*.csv"):
-            if old.name not in tables:  # an earlier report's, which this one has not
-                old.unlink()
         md, page = self.folder / "report.md", self.folder / "report.html"
         atomic.write_text(md, self.markdown())
         atomic.write_text(page, self.html())
@@ -192,7 +196,7 @@ def reproduce(out: str | Path, target: str | Path | None = None, quick: bool = F
 
     Parameters
     ----------
-    out : folder for the report and its figures
+    out : folder for the report, its figures and its tables (``tables/``, CSV)
     target : path, optional
         Target for Part 2 (the course's ``robotprint_data.mat``); made from a known
         design when absent.

@@ -714,6 +714,19 @@ def preset_names() -> list[str]:
 MAX_TOML_BYTES = 64 * 2**20
 
 
+class UnknownPresetError(InputError):
+    """A name that is neither a file nor a preset of ``kind``; the message lists the
+    presets of ``kinds`` (default: ``kind`` alone)."""
+
+    def __init__(self, name: str, kind: str, kinds: tuple[str, ...] | None = None) -> None:
+        self.name, self.kind = name, kind
+        names = {"scenario": preset_names, "design": design_names}
+        kinds = kinds or (kind,)
+        listed = "; ".join(f"{k + ' ' if len(kinds) > 1 else ''}presets: "
+                           f"{', '.join(names[k]())}" for k in kinds)
+        super().__init__(f"{kind}: '{name}' is neither a file nor a preset ({listed})")
+
+
 def read_toml(name_or_path: str | Path, kind: str = "scenario") -> tuple[dict[str, Any], str]:
     """Read a preset (by name) or a TOML file; return its table and its text.
 
@@ -731,10 +744,7 @@ def read_toml(name_or_path: str | Path, kind: str = "scenario") -> tuple[dict[st
     if path.suffix != ".toml" and not path.exists():
         preset = resources.files("robotprint") / "presets" / f"{prefix}{name_or_path}.toml"
         if not preset.is_file():
-            raise InputError(
-                f"{kind}: '{name_or_path}' is neither a file nor a preset "
-                f"(presets: {', '.join(preset_names() if kind == 'scenario' else design_names())})"
-            )
+            raise UnknownPresetError(str(name_or_path), kind)
         text = preset.read_text(encoding="utf-8")
         where = f"preset '{name_or_path}'"
     else:
@@ -854,12 +864,13 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
 
 
 def _reads_as_number(text: str) -> bool:
-    """Whether a string would be a number without its quotes ("0.001", not "abc")."""
+    """Whether a string would be a number without its quotes, by TOML's rules ("0.001",
+    "nan", "0x10"; not "abc", nor "1." or ".5", which TOML and --set read as strings)."""
     try:
-        float(text)
-        return True
-    except ValueError:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
         return False
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _number(value: Any) -> str:

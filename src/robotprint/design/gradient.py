@@ -322,9 +322,11 @@ def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpac
         return f"{spent} evaluations spent"
     # near a minimum more damping can leave a trial step the same bits as the last one,
     # which the solver counts and `evaluate` does not run again
-    return (f"{spent} trials spent, {seen['count']} evaluations: {repeated} "
-            f"{'trial repeated' if repeated == 1 else 'trials repeated'} the design "
-            "before, whose evaluation served")
+    steps = settings.max_iterations - 1
+    return (f"{spent} spent (the start and {steps} trial "
+            f"{'step' if steps == 1 else 'steps'}), {seen['count']} evaluations: {repeated} "
+            f"{'step was' if repeated == 1 else 'steps were'} the same as the one before, whose "
+            "evaluation served")
 
 
 def _total_limit(space: DesignSpace, spec: Any) -> dict[str, Any]:
