@@ -65,7 +65,8 @@ def main() -> None:
               f"{result.evaluations} evaluations, {int(result.history['pruned'].sum())} "
               "strings dropped early")
         print(f"   Pi exactly {result.cost!r}; design {result.design}")
-        if counted["steps"]:  # counted in this process only: not on workers elsewhere
+        if name in ("serial", "threads"):  # counted in this process: workers elsewhere'
+            # steps (processes, Dask) are not seen here, only the refinement's in-process few
             print(f"   integrated {counted['droplets']} droplets, {counted['steps']:.3e} "
                   f"droplet-steps: {1e9 * wall / counted['steps']:.1f} ns of wall time each")
     sc = design.scenario
