@@ -73,6 +73,10 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "semicolons.csv").write_text("x;y;z\n1;0;2\n")
     (tmp_path / "one-semicolon-row.csv").write_text("1;2;3;\n")
     (tmp_path / "tabs.csv").write_text("x\ty\tz\n1\t0\t2\n")
+    # brackets deeper than Python's TOML parser recurses (RecursionError, not a decode error)
+    (tmp_path / "deep.toml").write_text('name = "x"\n[droplet]\nradius = ' + "[" * 2000 + "\n")
+    (tmp_path / "deep-string.toml").write_text(
+        'name = "x"\n[droplet]\nradius = "' + "[" * 2000 + '"\n')
     (tmp_path / "nan-header.csv").write_text(  # a header whose third name float() reads
         "x,y,nan\n" + "\n".join(f"{x:.17g},0,{z:.17g}" for x, _, z in points[:5]) + "\n")
     (tmp_path / "not-a-zip.npz").write_bytes(b"\x80\x04 not a zip archive" + bytes(64))
@@ -211,6 +215,10 @@ CASES = [
     (["show", "assignment", "--set", "numerics.duration=inf"], "numerics.duration"),
     (["show", "part2", "--set", "numerics.duration=1"], "a design preset is shown as its file"),
     (["show", "nosuch"], "'nosuch' is neither a file nor a preset (scenario presets: "),
+    (["show", "deep.toml"], "'deep.toml' nests its arrays or tables too deeply for the TOML"),
+    (["show", "deep-string.toml"], "droplet.radius: must be a number, not a string (got '[[["),
+    (["show", "assignment", "--set", "droplet.radius=" + "[" * 2000],
+     "droplet.radius: must be a number, not a string (got '[[["),
     (["show", "nosuch"], "; design presets: assignment-full, "),
     # ---- optimize -------------------------------------------------------------------------
     (OPT + ["--seed", "-1"], "--seed"),
@@ -733,12 +741,18 @@ def test_a_string_for_a_number_is_told_to_lose_its_quotes_only_if_it_is_one():
     sc = rp.load_scenario("assignment")
     for given, hint in (("0.002", True), ("abc", False), ("1e-3", True), ("", False),
                         ("1.", False), (".5", False), ("0x10", True), ("nan", True),
-                        ("true", False), ("Infinity", False)):
+                        ("true", False), ("Infinity", False), ("1\nw = 2", False),
+                        ("[" * 2000, False)):
         with pytest.raises(rp.InputError) as err:
             sc.with_overrides({"droplet.radius": given})
         message = str(err.value)
         assert "droplet.radius: must be a number, not a string" in message, message
         assert ("(write it without quotes)" in message) == hint, message
+    # an integer field: "1.5" loses its quotes only to be refused again
+    for given, hint in (("10", True), ("1.5", False)):
+        with pytest.raises(rp.InputError) as err:
+            sc.with_overrides({"numerics.max_steps": given})
+        assert ("(write it without quotes)" in str(err.value)) == hint, str(err.value)
     # on the command line: a value that is no TOML number arrives as a string
     proc = subprocess.run([sys.executable, "-m", "robotprint", "show", "assignment", "--set",
                            "droplet.radius=1."], capture_output=True, text=True)

@@ -276,8 +276,8 @@ def test_a_spent_least_squares_start_counts_what_it_evaluated():
 
     message, count = run(10)
     assert count == len(set(designs)) == 9  # the solver's 10, one step repeated
-    assert message == ("gradient.max_iterations = 10 spent (the start and 9 trial steps), 9 "
-                       "evaluations: 1 step was the same as the one before, whose "
+    assert message == ("gradient.max_iterations = 10 evaluations spent (the start and 9 trial "
+                       "steps), 9 of them run: 1 step was the same as the one before, whose "
                        "evaluation served")
     designs.clear()
     assert run(6) == ("gradient.max_iterations = 6 evaluations spent", 6)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 import subprocess
@@ -67,8 +68,8 @@ def test_report_files_and_numbers(quick_report):
     # generation after its first 20)
     count = {line.split("|")[1].strip(): int(line.split("|")[3]) for line in md.splitlines()
              if line.startswith(("| CMA-ES |", "| the GA ("))}
-    assert 20 * (budget // 20) <= count["CMA-ES"] < 20 * (budget // 20) + 17, count
-    assert budget - 16 < count["the GA (20 strings)"] <= budget + 4, count
+    assert count["CMA-ES"] == 17 * math.ceil(20 * (budget // 20) / 17), count
+    assert count["the GA (20 strings)"] == 4 + 16 * max(2, budget // 16), count
     assert len(list((quick_report / "figures").glob("*landing-temperature.png"))) == 2
     # every caption says what the colours mean
     for line in md.splitlines():

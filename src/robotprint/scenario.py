@@ -754,6 +754,9 @@ def read_toml(name_or_path: str | Path, kind: str = "scenario") -> tuple[dict[st
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{kind}: {where} is not valid TOML: {exc}") from None
+    except RecursionError:  # Python's TOML parser recurses once per bracket
+        raise InputError(f"{kind}: {where} nests its arrays or tables too deeply for the "
+                         "TOML parser") from None
 
 
 def _read_text_file(path: Path, kind: str) -> str:
@@ -852,8 +855,8 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
         if kind in ("float_type", "int_type") and isinstance(given, bool):
             msg += ", not true/false"
         elif kind in ("float_type", "int_type") and isinstance(given, str):
-            msg += ", not a string" + (" (write it without quotes)"
-                                       if _reads_as_number(given) else "")
+            msg += ", not a string" + (" (write it without quotes)" if _reads_as_number(
+                given, integer=kind == "int_type") else "")
         elif kind == "int_type" and isinstance(given, float):
             msg += ", not a fraction (write it without a decimal point)"
     if kind == "literal_error":
@@ -863,14 +866,17 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
     return f"{loc}: {msg}{shown}{about}" if loc else f"{msg}{shown}"
 
 
-def _reads_as_number(text: str) -> bool:
-    """Whether a string would be a number without its quotes, by TOML's rules ("0.001",
-    "nan", "0x10"; not "abc", nor "1." or ".5", which TOML and --set read as strings)."""
+def _reads_as_number(text: str, integer: bool = False) -> bool:
+    """Whether a string would be a number (an integer if ``integer``) without its quotes,
+    by TOML's rules ("0.001", "nan", "0x10"; not "abc", nor "1." or ".5", which TOML and
+    --set read as strings)."""
+    if "\n" in text or "\r" in text:  # more than one TOML line: not one value
+        return False
     try:
         value = tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):  # deep brackets overflow the parser
         return False
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    return isinstance(value, int if integer else int | float) and not isinstance(value, bool)
 
 
 def _number(value: Any) -> str:
@@ -1027,7 +1033,7 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise InputError(f"--set: '{text}' must look like section.key=value")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):  # deep brackets overflow the parser
         value = raw
     return key, value
 

@@ -323,8 +323,8 @@ def _least_squares(derivatives: Derivatives, problem: Problem, space: DesignSpac
     # near a minimum more damping can leave a trial step the same bits as the last one,
     # which the solver counts and `evaluate` does not run again
     steps = settings.max_iterations - 1
-    return (f"{spent} spent (the start and {steps} trial "
-            f"{'step' if steps == 1 else 'steps'}), {seen['count']} evaluations: {repeated} "
+    return (f"{spent} evaluations spent (the start and {steps} trial "
+            f"{'step' if steps == 1 else 'steps'}), {seen['count']} of them run: {repeated} "
             f"{'step was' if repeated == 1 else 'steps were'} the same as the one before, whose "
             "evaluation served")
 
