@@ -268,10 +268,7 @@ def _read_csv(path: Path) -> np.ndarray:
 
 
 def _is_finite(cell: str) -> bool:
-    try:
-        return math.isfinite(float(cell))
-    except ValueError:
-        return False
+    return _is_number(cell) and math.isfinite(float(cell))
 
 
 def _other_separator(line: str) -> str:

@@ -872,11 +872,19 @@ def _reads_as_number(text: str, integer: bool = False) -> bool:
     --set read as strings)."""
     if "\n" in text or "\r" in text:  # more than one TOML line: not one value
         return False
-    try:
-        value = tomllib.loads(f"v = {text}")["v"]
-    except (tomllib.TOMLDecodeError, RecursionError):  # deep brackets overflow the parser
-        return False
+    value = _toml_value(text)
     return isinstance(value, int if integer else int | float) and not isinstance(value, bool)
+
+
+def _toml_value(text: str) -> Any:
+    """The TOML value ``text`` writes (as in ``v = <text>``), or ``_NOT_TOML``."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except (tomllib.TOMLDecodeError, RecursionError):  # deep brackets overflow the parser
+        return _NOT_TOML
+
+
+_NOT_TOML = object()
 
 
 def _number(value: Any) -> str:
@@ -1031,11 +1039,8 @@ def parse_override(text: str) -> tuple[str, Any]:
     key, raw = key.strip(), raw.strip()
     if not sep or not key or not raw:
         raise InputError(f"--set: '{text}' must look like section.key=value")
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except (tomllib.TOMLDecodeError, RecursionError):  # deep brackets overflow the parser
-        value = raw
-    return key, value
+    value = _toml_value(raw)
+    return key, raw if value is _NOT_TOML else value
 
 
 def field_value(scenario: Scenario, key: str) -> Any:
