@@ -252,6 +252,11 @@ class GAResult:
     top_history: np.ndarray  # (generations, 4): costs of the top four each generation
     exact: np.ndarray
 
+    def exact_strings(self) -> tuple[np.ndarray, np.ndarray]:
+        """The ranked strings whose costs are exact, (k, d), and those costs, (k,): the
+        designs that may start a refinement or a gradient stage, or be listed."""
+        return self.population[self.exact], self.costs[self.exact]
+
 
 def run_ga(
     problem: Problem,

@@ -550,9 +550,8 @@ def run_first_stage(problem: Problem, design: Design, seed: int,
     if design.spec.hybrid.first == "ga":
         found = run_ga(sub, settings, seed, checkpoint=checkpoint, resume=resume,
                        digest=stage_digest(digest, "first"), on_generation=on_generation)
-        # strings pruning dropped carry lower bounds, not costs: they start nothing
-        return {"population": sub.lift(found.population[found.exact]).tolist(),
-                "costs": found.costs[found.exact].tolist(),
+        population, costs = found.exact_strings()  # a lower bound starts nothing
+        return {"population": sub.lift(population).tolist(), "costs": costs.tolist(),
                 "history": {k: v.tolist() for k, v in found.history.items()},
                 "method": "ga", "evaluations": int(found.evaluations)}
     found = run_cma(sub, seed, tolerance=settings.tolerance,

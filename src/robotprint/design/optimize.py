@@ -451,8 +451,7 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
                             resume=resume, digest=digest, on_generation=on_generation)
         finally:
             bar.close()
-        # strings dropped early carry lower bounds, not costs: no start, no top.csv row
-        population, costs = result.population[result.exact], result.costs[result.exact]
+        population, costs = result.exact_strings()  # no start, no top.csv row for a bound
         history, top_history = result.history, result.top_history
         resumed = result.evaluations - problem.evaluations  # done before a resume
         problem.evaluations = result.evaluations
