@@ -516,7 +516,9 @@ def test_a_target_of_another_size_than_the_printers_is_named_in_a_warning():
                                f"axis as the best design's print (median {far:.3g} m against "
                                f"{near:.3g} m), so Pi = {result.cost:.3g} cannot")
     # a Pi below 0.5: no such warning, whatever the sizes
-    assert scale_warning(result.problem, np.zeros(4), moved, 0.4) == ""
+    assert scale_warning(landing, moved, 0.4) == ""
+    assert scale_warning(landing, moved, 0.6) == line.replace(
+        f"Pi = {result.cost:.3g}", "Pi = 0.6")
 
 
 def test_a_target_written_with_z_up_is_named_in_a_warning():

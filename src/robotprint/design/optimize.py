@@ -382,17 +382,35 @@ def design_warnings(design: Design, best: dict[str, float],
     return out
 
 
-def scale_warning(problem: Any, best: np.ndarray, target: np.ndarray, cost: float) -> str:
+def best_print_warnings(problem: Any, best: np.ndarray, target: np.ndarray,
+                        cost: float) -> list[str]:
+    """The warnings on the best design's (d,) print (:func:`scale_warning`,
+    :func:`unlanded_warning`) for a target (N, 3) m and the design's Pi ``cost``.
+
+    The full model runs the design forward once for both; the closed form only where
+    :func:`scale_warning` needs its landing points.
+    """
+    full = isinstance(problem, FullModelProblem)
+    if not full and not cost > 0.5:
+        return []
+    run = problem.outcome(best) if full else None
+    landing = run.final[:, :3] if full else problem.landing(best)
+    lines = [scale_warning(landing, target, cost),
+             unlanded_warning(run.status) if full else ""]
+    return [line for line in lines if line]
+
+
+def scale_warning(landing: np.ndarray, target: np.ndarray, cost: float) -> str:
     """One line when the target's size is not the printer's, '' otherwise.
 
-    Only where the best design's Pi stays above 0.5: then the target's median distance
-    from the y axis is compared with that of the best design's (d,) landing points, and a
-    ratio above 10 or below 1/10 is named, a target in other units (mm for m) or out of
-    the printer's reach, which no design of the box can print.
+    Only where the best design's Pi stays above 0.5: then the target's (N, 3) median
+    distance from the y axis is compared with that of the best design's landing points
+    (N, 3) m, and a ratio above 10 or below 1/10 is named, a target in other units (mm
+    for m) or out of the printer's reach, which no design of the box can print.
     """
     if not cost > 0.5:
         return ""
-    landing = np.asarray(problem.landing(best))
+    landing = np.asarray(landing)
     far = float(np.median(np.hypot(target[:, 0], target[:, 2])))
     near = float(np.median(np.hypot(landing[:, 0], landing[:, 2])))
     if not (np.isfinite(far) and np.isfinite(near)) or near == 0.0 or 0.1 <= far / near <= 10:
@@ -403,14 +421,12 @@ def scale_warning(problem: Any, best: np.ndarray, target: np.ndarray, cost: floa
             "the printer's reach?")
 
 
-def unlanded_warning(problem: Any, best: np.ndarray) -> str:
-    """One line on the droplets of the best design (d,) that did not land, for the full
-    model ('' if all land, and for the closed form, where every droplet lands): Pi
+def unlanded_warning(status: np.ndarray) -> str:
+    """One line on the droplets of the full model's best design that did not land, from
+    their (N,) status codes ('' if all land; the closed form lands every droplet): Pi
     scores each at its last state, which for a droplet that could not be integrated is
     not a landing point."""
-    if not isinstance(problem, FullModelProblem):
-        return ""
-    status = np.asarray(problem.outcome(best).status)
+    status = np.asarray(status)
     if (status == LANDED).all():
         return ""
     counts = ", ".join(f"{np.count_nonzero(status == code)} {name}"
@@ -534,10 +550,7 @@ def _optimize(design: Design, points: np.ndarray, seed: int, out: str | Path | N
     outcome.warnings = design_warnings(design, outcome.design, target_meta,
                                        outcome.cost, points)
     best = np.array([outcome.design[n] for n in design.space.names])
-    for line in (scale_warning(problem.problem, best, points, outcome.cost),
-                 unlanded_warning(problem.problem, best)):
-        if line:
-            outcome.warnings.append(line)
+    outcome.warnings += best_print_warnings(problem.problem, best, points, outcome.cost)
     if not np.isfinite(outcome.cost):
         outcome.warnings.append("no design could be scored (every cost is infinite): check "
                                 "the bounds of the parameters")
