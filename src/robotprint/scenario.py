@@ -266,7 +266,9 @@ class Thermal(_Section):
         100.0, description="h when physics.convection = 'fixed', W/(m^2 K)"
     )
     drag_heating_efficiency: Annotated[Finite, Field(ge=0.0, le=1.0)] = Field(
-        1.0, description="gamma in H_drag = gamma 1/2 rho_a C_D |u|^3 A_D, in [0, 1]"
+        1.0, description="gamma in H_drag = gamma 1/2 rho_a C_D |u|^3 A_D, in [0, 1] (the "
+        "theory gives only the range; 1: all the drag's work heats the drop, which on the "
+        "`assignment` preset lands at most 1.3e-3 K warmer than with 0)"
     )
     contact_depth: Positive | None = Field(
         None,
