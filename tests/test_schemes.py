@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -514,6 +516,42 @@ def test_the_pure_python_path_runs_the_same_functions(tmp_path):
         python = np.load(tmp_path / f"{scheme}.npy")
         np.testing.assert_allclose(python, np.column_stack([r.landing_position, r.flight_time]),
                                    rtol=0, atol=1e-12)
+
+
+def test_an_edited_law_is_compiled_afresh_with_numba_cache_dir_set(tmp_path):
+    """Numba keeps a cached kernel when a function it inlines from another file changes.
+    The package drops its cached kernels when its sources change, under NUMBA_CACHE_DIR
+    too: in a copy of the package, the pixel sum of one unit charge 2 m away is 1/4 V/m
+    (Coulomb's law) and is cached there; with the law of a pixel (in another file) edited
+    to twice the field, the next process gets 1/2."""
+    source = Path(rp.__file__).resolve().parent
+    package = tmp_path / "src" / "robotprint"
+    shutil.copytree(source, package, ignore=shutil.ignore_patterns("__pycache__"))
+    script = ("import numpy as np, robotprint\n"
+              "from robotprint.physics.coulomb import field_at\n"
+              "print(robotprint.__file__)\n"
+              "pixels = np.array([[0.0], [0.0], [0.0], [1.0]])\n"
+              "print(field_at(0.0, 2.0, 0.0, pixels, 0.0, np.empty((3, 1)))[1])\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "src"),
+           "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "ROBOTPRINT_CACHE_DIR": str(tmp_path / "c")}
+
+    def field() -> float:
+        proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env,
+                              capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr
+        imported, value = proc.stdout.split()[-2:]
+        assert Path(imported).resolve().is_relative_to(package)
+        return float(value)
+
+    assert field() == 0.25
+    assert list((tmp_path / "numba").rglob("coulomb.field_at-*.nbi"))  # cached there
+    law = package / "physics" / "electrostatics.py"
+    text = law.read_text()
+    edited = text.replace("return s * dx, s * dy, s * dz",
+                          "return 2 * s * dx, 2 * s * dy, 2 * s * dz")
+    assert edited != text
+    law.write_text(edited)
+    assert field() == 0.5
 
 
 # ---- closing the gaps that mutation testing found (tools/mutants.py) -------------------------
