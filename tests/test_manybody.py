@@ -20,6 +20,7 @@ from robotprint.design.problem import FullModelProblem
 from robotprint.integrate.many import global_step, many_body, run_many
 from robotprint.integrate.status import FAILED, LANDED
 from robotprint.physics.contact import (
+    contact_force,
     damping_ratio,
     equilibrium_overlap,
     hertz_damping,
@@ -146,6 +147,36 @@ def test_a_droplet_resting_on_another_has_the_closed_form_overlaps(law):
                          in ((2 * weight + adhesion, radius), (weight + adhesion, radius / 2)))
     assert (bed, pair) == pytest.approx(expected, rel=1e-2)
     assert global_step(sc) <= 0.1 * math.sqrt(props.mass / 2 / 100.0) or law == "hertz"
+
+
+def test_overlapping_droplets_in_flight_repel_as_point_charges():
+    """Two droplets 1.5 R apart (closer than touching spheres, farther than the radius
+    where the pair law turns into a uniform sphere's) push each other apart as point
+    charges: from rest, gravity off, after 1e-4 s each moves at K q^2 t / (m d^2), to
+    1e-6 (the separation grows by 3e-12 m meanwhile)."""
+    base = scenario(**{"physics.gravity": "off", "physics.interactions": "coulomb",
+                       "numerics.dt": 1e-5})
+    sc = base.with_overrides({"material.charge_density": [0.0, charge_density_for(1e-12,
+                                                                                  base)]})
+    props = rp.droplet_properties(sc)
+    d, end = 1.5 * props.radius, 1e-4
+    initial = np.array([[-d / 2, 0.5, 0, 0, 0, 0, 400.0], [d / 2, 0.5, 0, 0, 0, 0, 400.0]])
+    many = run_many(sc, initial, np.zeros(2), end)
+    speed = props.charge**2 / (4 * math.pi * EPSILON_0 * d**2) / props.mass * end
+    assert many.outcome.final[1, 3] == pytest.approx(speed, rel=1e-6)
+    assert many.outcome.final[0, 3] == pytest.approx(-speed, rel=1e-6)
+
+
+def test_friction_opposes_sliding_when_adhesion_pulls():
+    """With adhesion the normal force may pull (k delta - F_a < 0); Coulomb's cap is
+    mu |F_n| and the friction still opposes the sliding. By hand: k = 100 N/m,
+    delta = 1e-7 m, F_a = 2e-5 N, mu = 0.5, sliding at 0.1 m/s along x on the bed:
+    F_n = -1e-5 N, and the viscous 0.04 x 0.1 N is capped at 5e-6 N, against +x."""
+    radius, overlap = 1e-3, 1e-7
+    fx, fy, fz = contact_force(0.0, radius - overlap, 0.0, 0.1, 0.0, 0.0, radius,
+                               (0.0, 100.0, 0.04, 2e-5, 0.5))
+    assert fy == pytest.approx(100.0 * overlap - 2e-5, rel=1e-9)
+    assert fx == pytest.approx(-0.5 * 1e-5, rel=1e-9) and fz == 0.0
 
 
 def test_a_column_of_droplets_stays_upright_and_its_heights_match():
@@ -372,6 +403,29 @@ def test_a_deposits_field_fades_with_its_charge():
     kept = run_many(sc.with_overrides({"bed.deposit_charge_decay": None}), initial,
                     np.array([0.0, 0.02]), 0.04)
     assert np.linalg.norm(kept.outcome.final[1, :3] - [0.01, 0.004, 0.0]) > 1e-4
+
+
+def test_a_deposits_fading_charge_pushes_by_its_integral():
+    """tau = 1 ms: a deposit lands at t_l = 1e-7 s; a droplet released at rest 5 mm above
+    it at t_1 = 1 ms (gravity off) is pushed by K q(t) q / (m d^2) with q(t) = q
+    e^(-(t - t_l)/tau), so at T = 4 ms it moves up at a_0 tau (e^(-(t_1 - t_l)/tau) -
+    e^(-(T - t_l)/tau)), to 1e-6 (it rises by under 3e-11 m meanwhile; RK4 at 0.1 ms takes the
+    decay inside each step)."""
+    tau, released, end = 1e-3, 1e-3, 4e-3
+    base = scenario(**{"physics.gravity": "off", "physics.interactions": "coulomb",
+                       "numerics.dt": 1e-4, "bed.deposit_charge_decay": tau})
+    sc = base.with_overrides({"material.charge_density": [0.0, charge_density_for(1e-12,
+                                                                                  base)]})
+    props = rp.droplet_properties(sc)
+    d = 5e-3
+    initial = np.array([[0, 1e-7, 0, 0, -1.0, 0, 400.0], [0, d, 0, 0, 0, 0, 400.0]])
+    many = run_many(sc, initial, np.array([0.0, released]), end)
+    landed = many.outcome.flight_time[0]
+    assert many.outcome.status[0] == LANDED and landed < 1e-6
+    a0 = props.charge**2 / (4 * math.pi * EPSILON_0 * d**2) / props.mass
+    expected = a0 * tau * (math.exp(-(released - landed) / tau)
+                           - math.exp(-(end - landed) / tau))
+    assert many.outcome.final[1, 4] == pytest.approx(expected, rel=1e-6)
 
 
 def test_a_stacked_print_writes_its_structure_figures_and_vtk_spheres(tmp_path):

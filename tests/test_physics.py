@@ -246,9 +246,11 @@ def test_whitaker_convection_in_flight_through_the_model(assignment):
     assert got == pytest.approx(expected, rel=1e-12)
 
 
-def test_drag_heating_warms_by_the_drags_work(assignment):
-    """gamma 1/2 rho C_D |u|^3 pi R^2 / (m C), positive whichever way the slip points."""
-    sc = only(assignment, drag="chow", drag_heating="on").with_overrides(
+@pytest.mark.parametrize("gravity", ["off", "uniform"])
+def test_drag_heating_warms_by_the_drags_work(assignment, gravity):
+    """gamma 1/2 rho C_D |u|^3 pi R^2 / (m C), positive whichever way the slip points;
+    with gravity on too, whose acceleration does no work on the drop's heat."""
+    sc = only(assignment, drag="chow", drag_heating="on", gravity=gravity).with_overrides(
         {"air.velocity": [0.0, 0.0, 0.0], "thermal.drag_heating_efficiency": 0.5})
     for v in ([0.0, -2.5, 0.0], [1.0, 0.5, -1.0]):  # Re 340 and 204: 24/Re^0.646
         speed = float(np.linalg.norm(v))

@@ -240,6 +240,23 @@ MUTANTS: list[Mutant] = [
        "droplets released at t_k = (k - 1) interval dt: the first at t = 0",
        ("return np.arange(1, count + 1) * num.release_interval * num.dt",
         "return np.arange(count) * num.release_interval * num.dt", 1)),
+    # ---- found surviving by a mutation review (2026-12-21, evening), each killed since ----
+    _m("drag-heating-total-acceleration", "integrate/compose.py",
+       "the heat laws get the whole acceleration (gravity's too) for the drag's",
+       ('args = "theta, x, y, z, vx, vy, vz, dax, day, daz"',
+        'args = "theta, x, y, z, vx, vy, vz, ax, ay, az"', 1)),
+    _m("pair-law-cut-at-diameter", "integrate/system.py",
+       "the driver's droplet pair law turns into a uniform sphere's inside 2 R, not R",
+       ("    r2 = radius * radius\n", "    r2 = 4.0 * radius * radius\n", 1),
+       first="tests/test_manybody.py"),
+    _m("friction-cap-signed-normal", "physics/contact.py",
+       "Coulomb's cap mu F_n, not mu |F_n|: under adhesion the friction pushes along",
+       ("ft = min(damping * vt, p[4] * abs(normal)) / vt",
+        "ft = min(damping * vt, p[4] * normal) / vt", 1), first="tests/test_manybody.py"),
+    _m("deposit-decay-at-step-start", "integrate/many.py",
+       "a deposit's charge held at its value at the step's start through every stage",
+       ("scale = math.exp(-(t + nodes[s] * h - reference) / tau)",
+        "scale = math.exp(-(t - reference) / tau)", 1), first="tests/test_manybody.py"),
 ]
 
 
