@@ -8,6 +8,10 @@ its laws are timed alone, each in a compiled loop over the states the run visits
 
 - the pixel sum (:func:`robotprint.physics.coulomb.field_at_many` in float32, over
   blocks of points as large as the driver's, :func:`robotprint.integrate.block_size`);
+- the same sum compiled with LLVM's fast-math flags (no NaN or infinity, approximate
+  functions and reciprocals), which replace the square root and the division by an
+  approximate reciprocal square root and a Newton step: what the sum would gain by giving
+  up the last bits (its largest error against the float64 sum is printed for both);
 - Chow's drag (:func:`robotprint.physics.drag.chow`: Re, the band, a ``pow`` where
   1 <= Re <= 400). Its cost depends on the design: a state in the ``pow`` band costs
   several times one in the C_D = 0.5 band, and designs of the box spend from a fifth to
@@ -39,18 +43,45 @@ from robotprint.physics.kinematics import release_states
 from robotprint.physics.materials import droplet_properties
 from robotprint.physics.model import pack
 
+#: The fast-math flags of the approximate sum (LLVM's; "reassoc" left out, so that each
+#: point's sum keeps the pixel order).
+FAST_MATH = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
+field_at_many_fast = njit(error_model="numpy", fastmath=FAST_MATH)(field_at_many.py_func)
 
-# Not cached on disk: Numba would not notice a change of the package's laws they call.
-@njit
-def field_blocks(x, y, z, block, pixels, softening2, ex, ey, ez):
-    """The pixel sum at the points, ``block`` a call (their count a multiple of it);
-    returns a checksum."""
-    total = np.float32(0.0)
-    for lo in range(0, x.shape[0], block):
-        field_at_many(x[lo:lo + block], y[lo:lo + block], z[lo:lo + block], block, pixels,
-                      softening2, ex, ey, ez)
-        total += ex[0] + ey[block - 1] + ez[block // 2]
-    return total
+
+def blocks_of(kernel):
+    """A compiled loop of ``kernel`` (a pixel sum) over blocks of points."""
+
+    # Not cached on disk: Numba would not notice a change of the package's laws it calls.
+    @njit
+    def field_blocks(x, y, z, block, pixels, softening2, ex, ey, ez):
+        """The pixel sum at the points, ``block`` a call (their count a multiple of it);
+        returns a checksum."""
+        total = np.float32(0.0)
+        for lo in range(0, x.shape[0], block):
+            kernel(x[lo:lo + block], y[lo:lo + block], z[lo:lo + block], block, pixels,
+                   softening2, ex, ey, ez)
+            total += ex[0] + ey[block - 1] + ez[block // 2]
+        return total
+
+    return field_blocks
+
+
+field_blocks = blocks_of(field_at_many)
+field_blocks_fast = blocks_of(field_at_many_fast)
+
+
+def largest_error(kernel, x, y, z, pixels32, pixels, softening2):
+    """Largest |E - E_64| / |E_64| of a float32 sum over the points (float64 sum as
+    reference)."""
+    n = x.shape[0]
+    e32 = [np.zeros(n + 8, np.float32) for _ in range(3)]
+    e64 = [np.zeros(n + 8) for _ in range(3)]
+    pad = [np.concatenate([a, np.zeros(8, a.dtype)]) for a in (x, y, z)]
+    kernel(*pad, n, pixels32, np.float32(softening2), *e32)
+    field_at_many(*(a.astype(float) for a in pad), n, pixels, float(softening2), *e64)
+    error = np.sqrt(sum((a[:n] - b[:n]) ** 2 for a, b in zip(e32, e64, strict=True)))
+    return float(np.max(error / np.sqrt(sum(b[:n] ** 2 for b in e64))))
 
 
 @njit
@@ -95,6 +126,9 @@ def main() -> None:
                                  steps),
         "pixel sum (100 pixels, float32)": (
             lambda: field_blocks(x, y, z, block, pixels32, softening2, *e), points / per_step),
+        "pixel sum, fast-math": (
+            lambda: field_blocks_fast(x, y, z, block, pixels32, softening2, *e),
+            points / per_step),
         "Chow's drag": (lambda: drag_all(states, p), states.shape[0] / per_step),
         "whole step, every core": (lambda: integrate(model, scheme, drops, settings), steps),
     }
@@ -117,6 +151,9 @@ def main() -> None:
         print(f"{name} | {ns[name]:.1f} | {ns[name] / whole:.3f}")
     rest = whole - ns["pixel sum (100 pixels, float32)"] - ns["Chow's drag"]
     print(f"the driver and the rest | {rest:.1f} | {rest / whole:.3f}")
+    for name, kernel in (("float32", field_at_many), ("fast-math", field_at_many_fast)):
+        error = largest_error(kernel, x, y, z, pixels32, model.arrays.pixels, softening2)
+        print(f"pixel sum, {name}: largest |E - E_float64| / |E_float64| {error:.2e}")
     print(f"every core runs {whole / ns['whole step, every core']:.2f} x one thread")
 
 
