@@ -518,22 +518,29 @@ def test_the_pure_python_path_runs_the_same_functions(tmp_path):
                                    rtol=0, atol=1e-12)
 
 
-def test_an_edited_law_is_compiled_afresh_with_numba_cache_dir_set(tmp_path):
+@pytest.mark.parametrize("linked", [False, True], ids=["path", "symlink"])
+def test_an_edited_law_is_compiled_afresh_with_numba_cache_dir_set(tmp_path, linked):
     """Numba keeps a cached kernel when a function it inlines from another file changes.
     The package drops its cached kernels when its sources change, under NUMBA_CACHE_DIR
-    too: in a copy of the package, the pixel sum of one unit charge 2 m away is 1/4 V/m
-    (Coulomb's law) and is cached there; with the law of a pixel (in another file) edited
-    to twice the field, the next process gets 1/2."""
+    too, and keeps them while they do not: in a copy of the package (imported through a
+    symbolic link too, which changes the folder Numba names), the pixel sum of one unit
+    charge 2 m away is 1/4 V/m (Coulomb's law), cached there by the first process and
+    loaded by the second; with the law of a pixel (in another file) edited to twice the
+    field, the third process gets 1/2."""
     source = Path(rp.__file__).resolve().parent
     package = tmp_path / "src" / "robotprint"
     shutil.copytree(source, package, ignore=shutil.ignore_patterns("__pycache__"))
+    path = tmp_path / "src"
+    if linked:
+        (tmp_path / "linked").symlink_to(path, target_is_directory=True)
+        path = tmp_path / "linked"
     script = ("import numpy as np, robotprint\n"
               "from robotprint.physics.coulomb import field_at\n"
               "print(robotprint.__file__)\n"
               "pixels = np.array([[0.0], [0.0], [0.0], [1.0]])\n"
               "print(field_at(0.0, 2.0, 0.0, pixels, 0.0, np.empty((3, 1)))[1])\n")
-    env = {**os.environ, "PYTHONPATH": str(tmp_path / "src"),
-           "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "ROBOTPRINT_CACHE_DIR": str(tmp_path / "c")}
+    env = {**os.environ, "PYTHONPATH": str(path), "NUMBA_CACHE_DIR": str(tmp_path / "numba"),
+           "ROBOTPRINT_CACHE_DIR": str(tmp_path / "c")}
 
     def field() -> float:
         proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env,
@@ -543,8 +550,16 @@ def test_an_edited_law_is_compiled_afresh_with_numba_cache_dir_set(tmp_path):
         assert Path(imported).resolve().is_relative_to(package)
         return float(value)
 
+    def kernels() -> dict:
+        return {path: path.stat().st_mtime_ns
+                for path in (tmp_path / "numba").rglob("coulomb.field_at-*.nbc")}
+
     assert field() == 0.25
-    assert list((tmp_path / "numba").rglob("coulomb.field_at-*.nbi"))  # cached there
+    cached = kernels()
+    assert cached  # compiled there
+    assert field() == 0.25
+    assert kernels() == cached  # and loaded, not compiled again
+    assert all((kernel.parent / "robotprint-sources.sha256").is_file() for kernel in cached)
     law = package / "physics" / "electrostatics.py"
     text = law.read_text()
     edited = text.replace("return s * dx, s * dy, s * dz",

@@ -26,9 +26,10 @@ Usage::
     python tools/mutants.py --list          # the mutants and what each changes
     python tools/mutants.py --check         # only check that every mutant applies
 
-The environment's ``ROBOTPRINT_CACHE_DIR`` and ``NUMBA_CACHE_DIR`` are passed on (the
-scratch path is fixed, so unmutated kernels keep their cache between mutants); each
-mutant recompiles the composed kernels (about a minute on a loaded machine).
+The environment's ``ROBOTPRINT_CACHE_DIR`` and ``NUMBA_CACHE_DIR`` are passed on. Each
+mutant, and each restore, changes the sources' hash, so each mutant's test run compiles
+the package's kernels and the composed ones afresh (the package drops the cached ones,
+``robotprint._kernel_cache``): from a few seconds to about two minutes a mutant.
 
 An equivalent mutant (a change that cannot alter any result) would be listed with
 ``equivalent=...`` saying why; the ``whitaker`` viscosity ratio is one: robotprint takes

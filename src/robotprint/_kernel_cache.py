@@ -15,6 +15,8 @@ from __future__ import annotations
 import contextlib
 import functools
 import hashlib
+import os
+import warnings
 from pathlib import Path
 
 _PACKAGE = Path(__file__).resolve().parent
@@ -34,31 +36,54 @@ def source_digest() -> str:
     return digest.hexdigest()
 
 
-def cache_folders() -> list[Path]:
-    """Every folder where Numba may keep compiled code of the package's source files.
+def cache_folders() -> list[tuple[Path, bool]]:
+    """Every folder where Numba may keep compiled code of the package's source files,
+    each with whether :func:`ensure_fresh` makes it when it is missing.
 
-    The ``__pycache__`` beside each folder of sources, and the folders that Numba's
-    locators name for it under ``NUMBA_CACHE_DIR`` (when set) and under the per-user
-    cache. Each of those is Numba's per-source-folder subfolder (named by a hash of the
-    folder's path), so it holds only this package's kernels.
+    The ``__pycache__`` beside each folder of sources (made), and the folders that
+    Numba's locators name for it under ``NUMBA_CACHE_DIR`` when set (made: Numba writes
+    there first) and under the per-user cache (made only where the ``__pycache__`` cannot
+    be written, where Numba falls back to it). Each of those is Numba's per-source-folder
+    subfolder, named by a hash of the folder's path as the modules were imported (which
+    a symbolic link makes differ from the resolved one, so both are named), so it holds
+    only this package's kernels.
     """
-    sources = sorted({path.parent for path in _PACKAGE.rglob("*.py")})
-    folders = [source / "__pycache__" for source in sources]
-    try:
-        from numba.core import caching, config
-
-        locators = [caching.UserWideCacheLocator]
-        if config.CACHE_DIR:
-            locators.append(caching.UserProvidedCacheLocator)
-        for source in sources:
-            for locator in locators:
+    imported = Path(os.path.abspath(__file__)).parent
+    relative = sorted({path.parent.relative_to(_PACKAGE) for path in _PACKAGE.rglob("*.py")})
+    folders = []
+    for part in relative:
+        pycache = _PACKAGE / part / "__pycache__"
+        with contextlib.suppress(OSError):
+            pycache.mkdir(exist_ok=True)
+        folders.append((pycache, True))
+        writable = os.access(pycache, os.W_OK)
+        for root in dict.fromkeys([_PACKAGE, imported]):
+            for locator, make in _locators(writable):
                 # The function only gives the locator a line number; the folder is the
                 # source folder's.
-                folders.append(Path(locator(ensure_fresh, str(source / "__init__.py"))
-                                    .get_cache_path()))
-    except Exception:  # noqa: BLE001 - a Numba without these locators: beside the sources only
-        pass
+                folders.append((Path(locator(ensure_fresh, str(root / part / "__init__.py"))
+                                     .get_cache_path()), make))
     return folders
+
+
+def _locators(writable: bool) -> list[tuple[type, bool]]:
+    """Numba's per-user locator (made where ``__pycache__`` is not ``writable``) and,
+    with ``NUMBA_CACHE_DIR`` set, its user-provided one (made); public names from Numba
+    0.62, underscored before."""
+    from numba.core import caching, config
+
+    def named(name: str):
+        return getattr(caching, name, None) or getattr(caching, "_" + name, None)
+
+    found = [(named("UserWideCacheLocator"), not writable)]
+    if config.CACHE_DIR:
+        found.append((named("UserProvidedCacheLocator"), True))
+    if any(locator is None for locator, _ in found):
+        warnings.warn("robotprint cannot find Numba's cache locators: after editing "
+                      "robotprint's sources, delete Numba's cache folders yourself",
+                      RuntimeWarning, stacklevel=2)
+        return []
+    return found
 
 
 #: A folder's record of the sources its kernels were compiled from.
@@ -70,18 +95,19 @@ def ensure_fresh() -> None:
 
     Each cache folder (:func:`cache_folders`) records the sources' hash its kernels
     were compiled from; a folder whose record is missing or differs loses its kernels.
-    The folders beside the sources are made if missing, so that their record is there
-    before Numba writes to them; the others are left alone until Numba makes them.
+    The folders Numba writes to are made if missing, so that their record is there
+    before Numba's first kernel (which the next process would otherwise drop); the
+    others are left alone until Numba makes them.
     """
     global _checked
     if _checked:
         return
     _checked = True
     current = source_digest()
-    for folder in cache_folders():
-        if folder.parent.is_relative_to(_PACKAGE):
+    for folder, make in cache_folders():
+        if make:
             with contextlib.suppress(OSError):
-                folder.mkdir(exist_ok=True)
+                folder.mkdir(parents=True, exist_ok=True)
         if not folder.is_dir():
             continue
         stamp = folder / STAMP
