@@ -8,10 +8,11 @@ its laws are timed alone, each in a compiled loop over the states the run visits
 
 - the pixel sum (:func:`robotprint.physics.coulomb.field_at_many` in float32, over
   blocks of points as large as the driver's, :func:`robotprint.integrate.block_size`);
-- the same sum compiled with LLVM's fast-math flags (no NaN or infinity, approximate
-  functions and reciprocals), which replace the square root and the division by an
-  approximate reciprocal square root and a Newton step: what the sum would gain by giving
-  up the last bits (its largest error against the float64 sum is printed for both);
+- the same sum compiled with LLVM's fast-math flags (no NaN or infinity, no signed
+  zeros, approximate functions and reciprocals, fused multiply-adds), which replace the
+  square root and the division by an approximate reciprocal square root and a Newton
+  step: what the sum would gain by giving up the last bits (its largest error against
+  the float64 sum is printed for both);
 - Chow's drag (:func:`robotprint.physics.drag.chow`: Re, the band, a ``pow`` where
   1 <= Re <= 400). Its cost depends on the design: a state in the ``pow`` band costs
   several times one in the C_D = 0.5 band, and designs of the box spend from a fifth to
