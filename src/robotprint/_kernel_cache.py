@@ -53,10 +53,8 @@ def cache_folders() -> list[tuple[Path, bool]]:
     folders = []
     for part in relative:
         pycache = _PACKAGE / part / "__pycache__"
-        with contextlib.suppress(OSError):
-            pycache.mkdir(exist_ok=True)
         folders.append((pycache, True))
-        writable = os.access(pycache, os.W_OK)
+        writable = os.access(pycache if pycache.is_dir() else pycache.parent, os.W_OK)
         for root in dict.fromkeys([_PACKAGE, imported]):
             for locator, make in _locators(writable):
                 # The function only gives the locator a line number; the folder is the
