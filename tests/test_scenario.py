@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+import pickle
 import re
 
 import numpy as np
 import pytest
 
 import robotprint as rp
-from robotprint.scenario import parse_override
+from robotprint.scenario import UnknownPresetError, parse_override
 
 
 @pytest.mark.parametrize("name", rp.preset_names())
@@ -131,6 +132,19 @@ def test_broken_toml_and_missing_files(tmp_path):
         rp.load_scenario(path)
     with pytest.raises(rp.InputError, match="neither a file nor a preset"):
         rp.load_scenario("no-such-preset")
+
+
+def test_an_unknown_preset_error_crosses_processes_whole():
+    """A worker's error is pickled back: same type, fields and message (the default
+    pickling called __init__ with the message alone and failed)."""
+    with pytest.raises(UnknownPresetError) as raised:
+        rp.load_scenario("no-such-preset")
+    for error in (raised.value, UnknownPresetError("x", "design", ("scenario", "design"))):
+        again = pickle.loads(pickle.dumps(error))
+        assert type(again) is UnknownPresetError
+        assert (again.name, again.kind, again.kinds, str(again)) == (
+            error.name, error.kind, error.kinds, str(error))
+    assert "scenario presets: " in str(again) and "design presets: " in str(again)
 
 
 def test_initial_angles_default_is_pi_over_two():

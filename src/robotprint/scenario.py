@@ -721,12 +721,16 @@ class UnknownPresetError(InputError):
     presets of ``kinds`` (default: ``kind`` alone)."""
 
     def __init__(self, name: str, kind: str, kinds: tuple[str, ...] | None = None) -> None:
-        self.name, self.kind = name, kind
+        self.name, self.kind, self.kinds = name, kind, kinds or (kind,)
         names = {"scenario": preset_names, "design": design_names}
-        kinds = kinds or (kind,)
-        listed = "; ".join(f"{k + ' ' if len(kinds) > 1 else ''}presets: "
-                           f"{', '.join(names[k]())}" for k in kinds)
+        listed = "; ".join(f"{k + ' ' if len(self.kinds) > 1 else ''}presets: "
+                           f"{', '.join(names[k]())}" for k in self.kinds)
         super().__init__(f"{kind}: '{name}' is neither a file nor a preset ({listed})")
+
+    def __reduce__(self) -> tuple:
+        # Pickled with its own arguments: the default would call __init__ with the message
+        # alone, so a worker's error could not reach the process that started it.
+        return type(self), (self.name, self.kind, self.kinds)
 
 
 def read_toml(name_or_path: str | Path, kind: str = "scenario") -> tuple[dict[str, Any], str]:
