@@ -1,0 +1,126 @@
+"""Could the bed's field be extrapolated along each droplet's path, not summed every step?
+
+A study for issue 10 ("Fields at scale"): on a 10 x 10 bed the pixel sum is the largest
+part of a `seed` step, and it is near the vector units' limit (``bench_step.py``). The
+field a droplet meets changes smoothly along its path while it is high above the bed, so
+one could sum the pixels at only every k-th step of a droplet (and at every step below a
+height h, where the pixels' own structure shows) and, in between, extrapolate the field
+in time from the last ``order + 1`` summed values (Lagrange's polynomial through them).
+
+This script does not change the integration. It integrates the wide-bounds design's
+central run (`assignment-wide` at the assignment's own design: 3000 droplets, `seed`
+scheme, every step recorded), sums the field in float64 at every recorded state, and
+replays the rule on those states: for each (order, k, h) it prints the share of the
+steps that would still sum the pixels and the field's error at the others,
+|E_extrapolated - E| / |E| (largest, 99th percentile, RMS). The share bounds what the
+rule could save of the pixel sum; the error says whether it could keep the landing
+points within the issue's 1e-7 m. For that scale the script first prints how far the
+landing points move when the whole field is scaled by 1 + eps (the pixel charge scaled,
+double precision), and how far the single-precision sum moves them.
+
+Run: python benchmarks/study_extrapolation.py
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+import robotprint as rp
+from robotprint.design.space import load_design
+from robotprint.integrate import Droplets, get_scheme, integrate, settings_for
+from robotprint.physics.coulomb import field_at_many
+from robotprint.physics.kinematics import release_states
+from robotprint.physics.model import pack
+
+ORDERS = (2, 3, 4)
+EVERY = (2, 3, 4, 6)
+HEIGHTS = (0.05, 0.1, 0.2)  # m above the bed
+
+
+@njit(cache=False)
+def replay(field, height, starts, order, every, near):
+    """Replay the rule on recorded paths.
+
+    ``field`` (N, 3) V/m and ``height`` (N,) m at every recorded step, droplet d's steps
+    ``starts[d]:starts[d + 1]``. Returns the count of summed steps and the relative
+    errors of the extrapolated ones (NaN-padded (N,) array).
+    """
+    errors = np.full(height.shape[0], np.nan)
+    history = np.empty(height.shape[0], np.int64)
+    summed = 0
+    for d in range(starts.shape[0] - 1):
+        a, b = starts[d], starts[d + 1]
+        held = 0  # summed steps high above the bed since the droplet last came near
+        for g in range(a, b):
+            if height[g] < near or held < order + 1 or g - history[held - 1] >= every:
+                summed += 1
+                if height[g] < near:
+                    held = 0
+                else:
+                    history[held] = g
+                    held += 1
+                continue
+            ex, ey, ez = 0.0, 0.0, 0.0
+            for i in range(held - order - 1, held):
+                w = 1.0
+                for j in range(held - order - 1, held):
+                    if j != i:
+                        w *= (g - history[j]) / (history[i] - history[j])
+                ex += w * field[history[i], 0]
+                ey += w * field[history[i], 1]
+                ez += w * field[history[i], 2]
+            norm = np.sqrt(field[g, 0] ** 2 + field[g, 1] ** 2 + field[g, 2] ** 2)
+            errors[g] = np.sqrt((ex - field[g, 0]) ** 2 + (ey - field[g, 1]) ** 2
+                                + (ez - field[g, 2]) ** 2) / norm
+    return summed, errors
+
+
+def landing_shift(scenario, other) -> float:
+    """Largest distance between the two runs' landing points (m)."""
+    a, b = rp.simulate(scenario).landing_position, rp.simulate(other).landing_position
+    return float(np.nanmax(np.linalg.norm(a - b, axis=1)))
+
+
+def main() -> None:
+    scenario = load_design("assignment-wide").scenario
+    double = scenario.with_overrides({"numerics.field_precision": "double"})
+
+    def scaled(eps: float):
+        return double.with_overrides({"bed.pixel_charge": (1 + eps) * scenario.bed.pixel_charge})
+
+    print("landing points against the float64 sum, largest shift: the float32 sum "
+          f"{landing_shift(double, scenario):.2e} m; "
+          + "; ".join(f"the field x (1 + {eps:g}) {landing_shift(double, scaled(eps)):.2e} m"
+                      for eps in (1e-7, 1e-6, 1e-5)))
+    model = pack(scenario, thermal=False)
+    times = scenario.release_times()
+    initial = release_states(scenario.arm, times, scenario.extrusion.velocity,
+                             scenario.droplet.initial_temperature)
+    drops = Droplets(initial, scenario.end_time() - times, np.zeros(times.size, np.int64))
+    run = integrate(model, get_scheme("seed"), drops,
+                    settings_for(scenario.numerics, scenario.numerics.dt))
+    states = np.concatenate([run.samples[i, :n, :3] for i, n in enumerate(run.sample_count)])
+    starts = np.concatenate([[0], np.cumsum(run.sample_count)]).astype(np.int64)
+    count = states.shape[0]
+    x, y, z = (np.zeros(count + 8) for _ in range(3))
+    x[:count], y[:count], z[:count] = states.T
+    e = [np.zeros(count + 8) for _ in range(3)]
+    field_at_many(x, y, z, count, model.arrays.pixels, float(model.arrays.softening2), *e)
+    field = np.stack([c[:count] for c in e], axis=1)
+    height = states[:, 1] - float(model.arrays.pixels[1].max())
+    print(f"assignment-wide at its centre: {times.size} droplets, {count} recorded states; "
+          + ", ".join(f"{np.mean(height < h):.3f} of them below {h} m" for h in HEIGHTS))
+    print("order | every k-th step | below h (m) | share summed | largest error | "
+          "99th percentile | RMS")
+    for order in ORDERS:
+        for every in EVERY:
+            for near in HEIGHTS:
+                summed, errors = replay(field, height, starts, order, every, near)
+                errors = errors[~np.isnan(errors)]
+                print(f"{order} | {every} | {near} | {summed / count:.3f} | {errors.max():.2e} | "
+                      f"{np.quantile(errors, 0.99):.2e} | {np.sqrt(np.mean(errors ** 2)):.2e}")
+
+
+if __name__ == "__main__":
+    main()
