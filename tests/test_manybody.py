@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 import pytest
-import tomli_w
+import tomlkit
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from scipy.optimize import brentq
@@ -458,7 +458,7 @@ def test_a_many_body_design_is_scored_by_the_many_body_driver(tmp_path):
                                          "numerics.scheme=rk4", "physics.interactions=coulomb"])
     truth = rp.simulate(sc)
     (tmp_path / "scenario.toml").write_text(sc.to_toml())
-    (tmp_path / "design.toml").write_text(tomli_w.dumps({
+    (tmp_path / "design.toml").write_text(tomlkit.dumps({
         "name": "many", "scenario": "scenario.toml",
         "objective": {"model": "full", "scheme": "rk4"},
         "parameters": {"arm.rates[2]": [9.0, 11.0]}}))

@@ -21,6 +21,30 @@ def test_presets_round_trip_through_toml(name, tmp_path):
     assert rp.load_scenario(path) == sc
 
 
+def test_scenario_toml_is_written_as_the_presets_are_and_reads_back_to_the_bit(tmp_path):
+    """A vector a line, a pixel table a row a line; awkward values (the last bits of a
+    sum, 1e-300, -0.0, a quote, a backslash and a non-ASCII letter in the description)
+    come back unchanged through the standard library's TOML reader and the loader."""
+    import tomllib
+
+    table = [[(0.1 + 0.2) * (i - j) * 1e-5 for j in range(3)] for i in range(3)]
+    table[0][0], table[2][2] = -0.0, 1e-300
+    sc = rp.load_scenario("assignment").with_overrides({
+        "bed.pixels": 3, "bed.pixel_charge": table,
+        "description": 'a "quoted" \\ path, \u03a0 = 0.1 + 0.2'})
+    text = sc.to_toml()
+    lines = text.splitlines()
+    assert "rates = [0.2, -0.2, 10.0]" in lines
+    row = lines.index("pixel_charge = [")
+    assert lines[row + 1:row + 5] == [f"    {table[i]!r}," for i in range(3)] + ["]"]
+    read = tomllib.loads(text)
+    assert read == sc.to_dict()
+    assert math.copysign(1.0, read["bed"]["pixel_charge"][0][0]) == -1.0
+    path = tmp_path / "s.toml"
+    path.write_text(text, encoding="utf-8")
+    assert rp.load_scenario(path) == sc
+
+
 def test_assignment_reads_table_3_1_through_the_errata(assignment):
     assert assignment.bed.pixel_charge == -8e-5
     assert assignment.air.viscosity == 1.8e-5

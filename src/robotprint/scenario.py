@@ -514,10 +514,12 @@ class Scenario(_Section):
         return data
 
     def to_toml(self) -> str:
-        """The scenario as TOML text, which :func:`load_scenario` reads back unchanged."""
-        import tomli_w
+        """The scenario as TOML text, which :func:`load_scenario` reads back unchanged.
 
-        return tomli_w.dumps(self.to_dict())
+        Written as the presets are: a vector on one line, a table of pixels (a list of
+        rows) a row a line.
+        """
+        return _toml_text(self.to_dict())
 
     def with_overrides(self, overrides: str | Sequence[str | tuple[str, Any]]
                        | Mapping[str, Any]) -> Scenario:
@@ -714,6 +716,30 @@ def preset_names() -> list[str]:
 
 #: Largest TOML file read, bytes (a 1000 x 1000 pixel table is about 10 MB of text).
 MAX_TOML_BYTES = 64 * 2**20
+
+
+def _toml_text(data: Mapping[str, Any]) -> str:
+    """TOML text of a plain dictionary (tables, lists, numbers, strings, booleans), with
+    each list on one line except a list of lists, which takes a line per inner list."""
+    import tomlkit
+
+    def item(value: Any) -> Any:
+        if isinstance(value, Mapping):
+            table = tomlkit.table()
+            for key, inner in value.items():
+                table.add(key, item(inner))
+            return table
+        if isinstance(value, list) and value and all(isinstance(v, list) for v in value):
+            rows = tomlkit.array()
+            rows.extend(value)
+            rows.multiline(True)
+            return rows
+        return value
+
+    document = tomlkit.document()
+    for key, value in data.items():
+        document.add(key, item(value))
+    return tomlkit.dumps(document)
 
 
 class UnknownPresetError(InputError):
