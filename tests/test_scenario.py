@@ -22,9 +22,10 @@ def test_presets_round_trip_through_toml(name, tmp_path):
 
 
 def test_scenario_toml_is_written_as_the_presets_are_and_reads_back_to_the_bit(tmp_path):
-    """A vector a line, a pixel table a row a line; awkward values (the last bits of a
-    sum, 1e-300, -0.0, a quote, a backslash and a non-ASCII letter in the description)
-    come back unchanged through the standard library's TOML reader and the loader."""
+    """A vector a line, a pixel table a row a line, the fields not set named in a comment;
+    awkward values (the last bits of a sum, 1e-300, -0.0, a quote, a backslash and a
+    non-ASCII letter in the description) come back unchanged through the standard
+    library's TOML reader and the loader."""
     import tomllib
 
     table = [[(0.1 + 0.2) * (i - j) * 1e-5 for j in range(3)] for i in range(3)]
@@ -35,6 +36,8 @@ def test_scenario_toml_is_written_as_the_presets_are_and_reads_back_to_the_bit(t
     text = sc.to_toml()
     lines = text.splitlines()
     assert "rates = [0.2, -0.2, 10.0]" in lines
+    assert lines.index("# not set: pattern, pixel_mask, deposit_charge_decay") > lines.index(
+        "[bed]") and "# not set: contact_depth" in lines
     row = lines.index("pixel_charge = [")
     assert lines[row + 1:row + 5] == [f"    {table[i]!r}," for i in range(3)] + ["]"]
     read = tomllib.loads(text)

@@ -517,9 +517,13 @@ class Scenario(_Section):
         """The scenario as TOML text, which :func:`load_scenario` reads back unchanged.
 
         Written as the presets are: a vector on one line, a table of pixels (a list of
-        rows) a row a line.
+        rows) a row a line. A table's optional fields that are not set, which TOML cannot
+        write, are named in a comment at its end (``# not set: pattern, pixel_mask``).
         """
-        return _toml_text(self.to_dict())
+        unset = {name: [field for field, value in section if value is None]
+                 for name, section in self if isinstance(section, BaseModel)}
+        return _toml_text(self.to_dict(), {name: "not set: " + ", ".join(fields)
+                                           for name, fields in unset.items() if fields})
 
     def with_overrides(self, overrides: str | Sequence[str | tuple[str, Any]]
                        | Mapping[str, Any]) -> Scenario:
@@ -718,9 +722,10 @@ def preset_names() -> list[str]:
 MAX_TOML_BYTES = 64 * 2**20
 
 
-def _toml_text(data: Mapping[str, Any]) -> str:
+def _toml_text(data: Mapping[str, Any], notes: Mapping[str, str] | None = None) -> str:
     """TOML text of a plain dictionary (tables, lists, numbers, strings, booleans), with
-    each list on one line except a list of lists, which takes a line per inner list."""
+    each list on one line except a list of lists, which takes a line per inner list;
+    ``notes`` maps a top-level table's name to a comment closing that table."""
     import tomlkit
 
     def item(value: Any) -> Any:
@@ -739,6 +744,8 @@ def _toml_text(data: Mapping[str, Any]) -> str:
     document = tomlkit.document()
     for key, value in data.items():
         document.add(key, item(value))
+        if notes and key in notes and isinstance(value, Mapping):
+            document[key].add(tomlkit.comment(notes[key]))
     return tomlkit.dumps(document)
 
 
