@@ -73,6 +73,7 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "semicolons.csv").write_text("x;y;z\n1;0;2\n")
     (tmp_path / "one-semicolon-row.csv").write_text("1;2;3;\n")
     (tmp_path / "tabs.csv").write_text("x\ty\tz\n1\t0\t2\n")
+    (tmp_path / "tabs-and-spaces.csv").write_text("1\t0 2\n")
     # brackets deeper than Python's TOML parser recurses (RecursionError, not a decode error)
     (tmp_path / "deep.toml").write_text('name = "x"\n[droplet]\nradius = ' + "[" * 2000 + "\n")
     (tmp_path / "deep-string.toml").write_text(
@@ -266,6 +267,8 @@ CASES = [
      "line 1: the values are separated by semicolons"),
     (["optimize", "part2", "--target", "tabs.csv", "--out", "o"],
      "line 2: the values are separated by tabs"),
+    (["optimize", "part2", "--target", "tabs-and-spaces.csv", "--out", "o"],
+     "line 1: the values are separated by spaces and tabs; a CSV target separates x, y, z"),
     (["optimize", "part2", "--target", "nan-header.csv", "--out", "o"],
      "has 5 droplets, the design releases 3000"),
     (["optimize", "part2", "--target", "not-a-zip.npz", "--out", "o"],

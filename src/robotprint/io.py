@@ -272,9 +272,11 @@ def _is_finite(cell: str) -> bool:
 
 
 def _other_separator(line: str) -> str:
-    """'semicolons', 'tabs' or 'spaces' where ``line`` (whose commas do not part it into
-    numbers) is numbers apart by those, a separator at its end allowed; '' otherwise."""
-    for mark, name in ((";", "semicolons"), ("\t", "tabs"), (None, "spaces")):
+    """'semicolons', 'tabs', 'spaces' or 'spaces and tabs' where ``line`` (whose commas
+    do not part it into numbers) is numbers apart by those, a separator at its end
+    allowed; '' otherwise."""
+    blank = "spaces and tabs" if "\t" in line else "spaces"
+    for mark, name in ((";", "semicolons"), ("\t", "tabs"), (None, blank)):
         cells = [c.strip() for c in line.split(mark)]
         if cells and cells[-1] == "":
             cells.pop()
