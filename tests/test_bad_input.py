@@ -170,6 +170,10 @@ CASES = [
     (SIM + ["--set", "numerics.max_steps=true"], "numerics.max_steps"),
     (SIM + ["--set", "numerics.settling_time=0"], "numerics.settling_time"),
     (SIM + ["--set", "numerics.settling_time=inf"], "numerics.settling_time"),
+    (SIM + ["--set", "numerics.settling_time=1e308"], "numerics.settling_time: 1e+308 s "
+     "after numerics.duration = 0.03 s makes too many steps of dt = 0.001 s, more than 2^53"),
+    (["show", "example", "--set", "numerics.settling_time=1e16"],
+     "numerics.settling_time: 1e+16 s after numerics.duration = 1 s makes 1e+20 steps"),
     (SIM + ["--set", "numerics.domain_radius=1e200"], "numerics.domain_radius"),
     (SIM + ["--set", "numerics.scheme=euler"], "numerics.scheme"),
     (SIM + ["--set", "numerics.field_precision=half"], "numerics.field_precision"),

@@ -375,6 +375,15 @@ class Numerics(_Section):
             raise ValueError(
                 "numerics.duration: must be at least dt * release_interval (one droplet)"
             )
+        settling = 0.2 * self.duration if self.settling_time is None else self.settling_time
+        steps = (self.duration + settling) / self.dt
+        if not steps <= MAX_TOTAL_STEPS:  # beyond, the step count overflows or loses steps
+            shown = f"{steps:.3g}" if math.isfinite(steps) else "too many"
+            raise ValueError(
+                f"numerics.settling_time: {settling:g} s after numerics.duration = "
+                f"{self.duration:g} s makes {shown} steps of dt = {self.dt:g} s, more than "
+                f"2^53 = {MAX_TOTAL_STEPS:.3g}"
+            )
         if self.total_steps <= self.release_steps:
             raise ValueError(
                 f"numerics.settling_time: must leave at least one step dt = {self.dt:g} s "
@@ -393,6 +402,10 @@ class Numerics(_Section):
         settling = 0.2 * self.duration if self.settling_time is None else self.settling_time
         return int(round((self.duration + settling) / self.dt))
 
+
+#: Most steps a run may count, T + settling over dt: 2^53, beyond which a float64 step
+#: count skips whole steps.
+MAX_TOTAL_STEPS = float(2**53)
 
 #: Memory a droplet needs in a run without recorded trajectories, bytes: its initial and
 #: final states, outcome arrays and the result's copies (about 45 float64).
