@@ -162,15 +162,17 @@ def test_broken_toml_and_missing_files(tmp_path):
 
 
 def test_an_unknown_preset_error_crosses_processes_whole():
-    """A worker's error is pickled back: same type, fields and message (the default
+    """A worker's error is pickled back: same type, fields, message and notes (the default
     pickling called __init__ with the message alone and failed)."""
     with pytest.raises(UnknownPresetError) as raised:
         rp.load_scenario("no-such-preset")
+    raised.value.add_note("while loading a design")
     for error in (raised.value, UnknownPresetError("x", "design", ("scenario", "design"))):
         again = pickle.loads(pickle.dumps(error))
         assert type(again) is UnknownPresetError
         assert (again.name, again.kind, again.kinds, str(again)) == (
             error.name, error.kind, error.kinds, str(error))
+        assert getattr(again, "__notes__", None) == getattr(error, "__notes__", None)
     assert "scenario presets: " in str(again) and "design presets: " in str(again)
 
 

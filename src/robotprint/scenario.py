@@ -774,9 +774,10 @@ class UnknownPresetError(InputError):
         super().__init__(f"{kind}: '{name}' is neither a file nor a preset ({listed})")
 
     def __reduce__(self) -> tuple:
-        # Pickled with its own arguments: the default would call __init__ with the message
-        # alone, so a worker's error could not reach the process that started it.
-        return type(self), (self.name, self.kind, self.kinds)
+        # Pickled with its own arguments (the default would call __init__ with the message
+        # alone, so a worker's error could not reach the process that started it) and its
+        # attributes (notes added on the way among them).
+        return type(self), (self.name, self.kind, self.kinds), self.__dict__
 
 
 def read_toml(name_or_path: str | Path, kind: str = "scenario") -> tuple[dict[str, Any], str]:
