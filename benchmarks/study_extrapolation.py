@@ -9,19 +9,28 @@ in time from the last ``order + 1`` summed values (Lagrange's polynomial through
 
 This script does not change the integration. It integrates the wide-bounds design's
 central run (`assignment-wide` at the assignment's own design: 3000 droplets, `seed`
-scheme, every step recorded), sums the field in float64 at every recorded state, and
-replays the rule on those states: for each (order, k, h) it prints the share of the
-steps that would still sum the pixels and the field's error at the others,
-|E_extrapolated - E| / |E| (largest, 99th percentile, RMS). The share bounds what the
-rule could save of the pixel sum; the error says whether it could keep the landing
-points within the issue's 1e-7 m. For that scale the script first prints how far the
-landing points move when the whole field is scaled by 1 + eps (the pixel charge scaled,
-double precision), and how far the single-precision sum moves them.
+scheme, every step recorded), sums the field in float64 at the state each step starts
+from (`seed` evaluates it there, once a step), and replays the rule on those states: for
+each (order, k, h) it prints the share of the steps that would still sum the pixels and
+the field's error at the others, |E_extrapolated - E| / |E| (largest, 99th percentile,
+RMS). The share bounds what the rule could save of the pixel sum; the error says whether
+it could keep the landing points within the issue's 1e-7 m.
+
+For that scale the script first prints how far the landing points move when the whole
+field is scaled by 1 + eps (the pixel charge scaled, double precision): an error that
+points the same way at every step, the worst case, and the allowed field error it gives
+(1e-7 m over the shift per unit eps). Last, it names the cheapest rule within that
+error, and the most accurate of the rules cheap enough to meet a step budget: at most
+``--share`` of the steps summed (default 0.266: on the figures of ``docs/benchmarks.md``,
+a 63.3 ns step of which the pixel sum is 33.1 ns must come down to 39 ns, so the sum
+may keep 1 - 24.3 / 33.1 of its cost).
 
 Run: python benchmarks/study_extrapolation.py
 """
 
 from __future__ import annotations
+
+import argparse
 
 import numpy as np
 from numba import njit
@@ -33,18 +42,19 @@ from robotprint.physics.coulomb import field_at_many
 from robotprint.physics.kinematics import release_states
 from robotprint.physics.model import pack
 
-ORDERS = (2, 3, 4)
-EVERY = (2, 3, 4, 6)
-HEIGHTS = (0.05, 0.1, 0.2)  # m above the bed
+ORDERS = (2, 3, 4, 6, 8)
+EVERY = (2, 3, 4, 6, 8, 12)
+HEIGHTS = (0.05, 0.1, 0.2, 0.3)  # m above the bed
 
 
 @njit(cache=False)
 def replay(field, height, starts, order, every, near):
     """Replay the rule on recorded paths.
 
-    ``field`` (N, 3) V/m and ``height`` (N,) m at every recorded step, droplet d's steps
-    ``starts[d]:starts[d + 1]``. Returns the count of summed steps and the relative
-    errors of the extrapolated ones (NaN-padded (N,) array).
+    ``field`` (N, 3) V/m and ``height`` (N,) m at every recorded state, droplet d's
+    ``starts[d]:starts[d + 1]``, the last its landing (no step starts there). Returns the
+    count of summed steps and the relative errors of the extrapolated ones (NaN-padded
+    (N,) array).
     """
     errors = np.full(height.shape[0], np.nan)
     history = np.empty(height.shape[0], np.int64)
@@ -52,7 +62,7 @@ def replay(field, height, starts, order, every, near):
     for d in range(starts.shape[0] - 1):
         a, b = starts[d], starts[d + 1]
         held = 0  # summed steps high above the bed since the droplet last came near
-        for g in range(a, b):
+        for g in range(a, b - 1):
             if height[g] < near or held < order + 1 or g - history[held - 1] >= every:
                 summed += 1
                 if height[g] < near:
@@ -83,16 +93,22 @@ def landing_shift(scenario, other) -> float:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--share", type=float, default=0.266,
+                        help="largest share of steps summed that meets the step budget")
+    args = parser.parse_args()
     scenario = load_design("assignment-wide").scenario
     double = scenario.with_overrides({"numerics.field_precision": "double"})
 
     def scaled(eps: float):
         return double.with_overrides({"bed.pixel_charge": (1 + eps) * scenario.bed.pixel_charge})
 
+    shifts = {eps: landing_shift(double, scaled(eps)) for eps in (1e-7, 1e-6, 1e-5)}
+    allowed = 1e-7 / (shifts[1e-6] / 1e-6)
     print("landing points against the float64 sum, largest shift: the float32 sum "
           f"{landing_shift(double, scenario):.2e} m; "
-          + "; ".join(f"the field x (1 + {eps:g}) {landing_shift(double, scaled(eps)):.2e} m"
-                      for eps in (1e-7, 1e-6, 1e-5)))
+          + "; ".join(f"the field x (1 + {eps:g}) {shift:.2e} m" for eps, shift in shifts.items())
+          + f"; so 1e-7 m allows a field error of {allowed:.2e} of |E| all one way")
     model = pack(scenario, thermal=False)
     times = scenario.release_times()
     initial = release_states(scenario.arm, times, scenario.extrusion.velocity,
@@ -103,23 +119,44 @@ def main() -> None:
     states = np.concatenate([run.samples[i, :n, :3] for i, n in enumerate(run.sample_count)])
     starts = np.concatenate([[0], np.cumsum(run.sample_count)]).astype(np.int64)
     count = states.shape[0]
+    steps = count - times.size
     x, y, z = (np.zeros(count + 8) for _ in range(3))
     x[:count], y[:count], z[:count] = states.T
     e = [np.zeros(count + 8) for _ in range(3)]
     field_at_many(x, y, z, count, model.arrays.pixels, float(model.arrays.softening2), *e)
     field = np.stack([c[:count] for c in e], axis=1)
     height = states[:, 1] - float(model.arrays.pixels[1].max())
-    print(f"assignment-wide at its centre: {times.size} droplets, {count} recorded states; "
-          + ", ".join(f"{np.mean(height < h):.3f} of them below {h} m" for h in HEIGHTS))
+    begins = np.ones(count, bool)
+    begins[starts[1:] - 1] = False  # a droplet's landing state begins no step
+    print(f"assignment-wide at its centre: {times.size} droplets, {steps} steps; "
+          + ", ".join(f"{np.mean(height[begins] < h):.3f} of them start below {h} m"
+                      for h in HEIGHTS))
     print("order | every k-th step | below h (m) | share summed | largest error | "
           "99th percentile | RMS")
+    rows = []
     for order in ORDERS:
         for every in EVERY:
             for near in HEIGHTS:
                 summed, errors = replay(field, height, starts, order, every, near)
                 errors = errors[~np.isnan(errors)]
-                print(f"{order} | {every} | {near} | {summed / count:.3f} | {errors.max():.2e} | "
-                      f"{np.quantile(errors, 0.99):.2e} | {np.sqrt(np.mean(errors ** 2)):.2e}")
+                rows.append((order, every, near, summed / steps, errors.max(),
+                             np.quantile(errors, 0.99), np.sqrt(np.mean(errors ** 2))))
+                print(" | ".join(f"{v}" for v in rows[-1][:3]) + f" | {rows[-1][3]:.3f} | "
+                      + " | ".join(f"{v:.2e}" for v in rows[-1][4:]))
+
+    def named(row) -> str:
+        return (f"order {row[0]}, k = {row[1]}, h = {row[2]} m: {row[3]:.3f} of the steps "
+                f"summed, largest error {row[4]:.2e}, RMS {row[6]:.2e}")
+
+    within = [row for row in rows if row[4] <= allowed]
+    if within:
+        print(f"cheapest within {allowed:.2e} at its largest: "
+              + named(min(within, key=lambda row: row[3])))
+    cheap = [row for row in rows if row[3] <= args.share]
+    if cheap:
+        print(f"summing at most {args.share} of the steps, the least largest error: "
+              + named(min(cheap, key=lambda row: row[4])) + "; the least RMS: "
+              + named(min(cheap, key=lambda row: row[6])))
 
 
 if __name__ == "__main__":
