@@ -611,25 +611,30 @@ def test_late_bad_input_removes_the_folders_the_run_made_and_only_those(
     assert sorted(workdir.rglob("*")) == before  # a's own time changed, not what it holds
 
 
-@pytest.mark.filterwarnings("error::RuntimeWarning")
-def test_best_json_is_valid_json_when_no_design_can_be_scored(tmp_path):
+@pytest.mark.parametrize("optimizer", [
+    pytest.param("ga", marks=pytest.mark.filterwarnings("error::RuntimeWarning")), "cma", "de"])
+def test_best_json_is_valid_json_when_no_design_can_be_scored(tmp_path, optimizer):
     """Rates near 1e300 rad/s overflow the free-fall closed form: every cost is NaN, said
-    in the run's warning, not in NumPy's overflow warnings."""
+    in the run's warning (the GA's: not in NumPy's overflow warnings). CMA-ES and
+    differential evolution ended in a TypeError, holding no design."""
     import robotprint as rp
     from robotprint.design.space import load_design
     from robotprint.io import course_target
 
     path = tmp_path / "d.toml"
     path.write_text('[parameters]\n"arm.rates[0]" = [1e300, 1e301]\n'
+                    '"extrusion.velocity[1]" = [-1.6, -0.8]\n'
                     '[ga]\npopulation = 6\nparents = 2\ngenerations = 2\n')
-    result = rp.optimize(load_design(path), course_target(), out=tmp_path / "o")
+    result = rp.optimize(load_design(path), course_target(), out=tmp_path / "o",
+                         optimizer=optimizer)
 
     def refuse(name):
         raise ValueError(name)
 
     best = json.loads((tmp_path / "o" / "best.json").read_text(), parse_constant=refuse)
     assert best["cost"] is None and any("could be scored" in w for w in best["warnings"])
-    json.loads((tmp_path / "o" / "checkpoint.json").read_text(), parse_constant=refuse)
+    if optimizer == "ga":  # the others keep no checkpoint
+        json.loads((tmp_path / "o" / "checkpoint.json").read_text(), parse_constant=refuse)
     assert not np.isfinite(result.cost)
 
 

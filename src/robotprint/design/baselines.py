@@ -39,9 +39,10 @@ class _Tracker:
         self.trace: dict[str, list[float]] = {"evaluations": [], "wall_time": [], "best": []}
 
     def __call__(self, designs: np.ndarray) -> np.ndarray:
-        costs = self.problem.evaluate(designs)
+        # A design that cannot be scored (NaN) is the worst: CMA-ES fails on NaN, not on inf.
+        costs = np.nan_to_num(self.problem.evaluate(designs), nan=np.inf, posinf=np.inf)
         i = int(np.argmin(costs))
-        if costs[i] < self.best:
+        if costs[i] < self.best or self.best_x is None:  # a design even if none scores
             self.best, self.best_x = float(costs[i]), np.array(designs[i])
         for m in self.milestones:
             if self.best < m and m not in self.reached:
