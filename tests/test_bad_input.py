@@ -170,10 +170,17 @@ CASES = [
     (SIM + ["--set", "numerics.max_steps=true"], "numerics.max_steps"),
     (SIM + ["--set", "numerics.settling_time=0"], "numerics.settling_time"),
     (SIM + ["--set", "numerics.settling_time=inf"], "numerics.settling_time"),
-    (SIM + ["--set", "numerics.settling_time=1e308"], "numerics.settling_time: 1e+308 s "
-     "after numerics.duration = 0.03 s makes too many steps of dt = 0.001 s, more than 2^53"),
+    (SIM + ["--set", "numerics.settling_time=1e308"], "numerics.settling_time: "
+     "numerics.duration = 0.03 s and a settling time of 1e+308 s make too many steps of "
+     "dt = 0.001 s, more than 2^53"),
     (["show", "example", "--set", "numerics.settling_time=1e16"],
-     "numerics.settling_time: 1e+16 s after numerics.duration = 1 s makes 1e+20 steps"),
+     "numerics.settling_time: numerics.duration = 1 s and a settling time of 1e+16 s make "
+     "1e+20 steps"),
+    (["show", "assignment", "--set", "numerics.release_interval=10000000000", "--set",
+      "numerics.dt=1e-16"], "numerics.dt: numerics.duration = 3 s and a settling time of "
+     "0.6 s make 3.6e+16 steps of dt = 1e-16 s"),
+    (["show", "example", "--set", f"numerics.release_interval={10**400}"],
+     "numerics.duration: must be at least dt * release_interval"),
     (SIM + ["--set", "numerics.domain_radius=1e200"], "numerics.domain_radius"),
     (SIM + ["--set", "numerics.scheme=euler"], "numerics.scheme"),
     (SIM + ["--set", "numerics.field_precision=half"], "numerics.field_precision"),

@@ -362,7 +362,7 @@ class Numerics(_Section):
     @model_validator(mode="after")
     def _droplet_count_fits(self) -> Numerics:
         ratio = self.duration / self.dt
-        count = ratio / self.release_interval
+        count = ratio / min(self.release_interval, 2**62)  # an int beyond 1e308 is no float
         if not math.isfinite(ratio) or count > self.max_droplets:
             shown = f"{count:.3g}" if math.isfinite(count) else "too many"
             raise ValueError(
@@ -379,9 +379,11 @@ class Numerics(_Section):
         steps = (self.duration + settling) / self.dt
         if not steps <= MAX_TOTAL_STEPS:  # beyond, the step count overflows or loses steps
             shown = f"{steps:.3g}" if math.isfinite(steps) else "too many"
+            blamed = ("numerics.settling_time" if self.settling_time is not None
+                      and self.settling_time > self.duration else "numerics.dt")
             raise ValueError(
-                f"numerics.settling_time: {settling:g} s after numerics.duration = "
-                f"{self.duration:g} s makes {shown} steps of dt = {self.dt:g} s, more than "
+                f"{blamed}: numerics.duration = {self.duration:g} s and a settling time of "
+                f"{settling:g} s make {shown} steps of dt = {self.dt:g} s, more than "
                 f"2^53 = {MAX_TOTAL_STEPS:.3g}"
             )
         if self.total_steps <= self.release_steps:
