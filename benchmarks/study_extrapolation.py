@@ -16,11 +16,14 @@ the field's error at the others, |E_extrapolated - E| / |E| (largest, 99th perce
 RMS). The share bounds what the rule could save of the pixel sum; the error says whether
 it could keep the landing points within the issue's 1e-7 m.
 
-For that scale the script first prints how far the landing points move when the whole
-field is scaled by 1 + eps (the pixel charge scaled, double precision): an error that
-points the same way at every step, the worst case, and the allowed field error it gives
-(1e-7 m over the shift per unit eps). Last, it names the cheapest rule within that
-error, and the most accurate of the rules cheap enough to meet a step budget: at most
+For that scale the script prints two readings of the field error that 1e-7 m allows.
+One scales the whole field by 1 + eps (the pixel charge scaled, double precision): an
+error along E, the same at every step (1e-7 m over the landing points' shift per unit
+eps). The other is the float32 sum's: its largest error at these states over the shift
+it gives, for errors that change sign from pixel to pixel and step to step. Neither is a
+bound for the extrapolation's errors, which are smooth along a path. Last, it names the
+cheapest rule within each reading, and the most accurate of the rules cheap enough to
+meet a step budget: at most
 ``--share`` of the steps summed (default 0.266: on the figures of ``docs/benchmarks.md``,
 a 63.3 ns step of which the pixel sum is 33.1 ns must come down to 39 ns, so the sum
 may keep 1 - 24.3 / 33.1 of its cost).
@@ -104,11 +107,12 @@ def main() -> None:
         return double.with_overrides({"bed.pixel_charge": (1 + eps) * scenario.bed.pixel_charge})
 
     shifts = {eps: landing_shift(double, scaled(eps)) for eps in (1e-7, 1e-6, 1e-5)}
-    allowed = 1e-7 / (shifts[1e-6] / 1e-6)
+    single_shift = landing_shift(double, scenario)
+    along = 1e-7 / (shifts[1e-6] / 1e-6)
     print("landing points against the float64 sum, largest shift: the float32 sum "
-          f"{landing_shift(double, scenario):.2e} m; "
+          f"{single_shift:.2e} m; "
           + "; ".join(f"the field x (1 + {eps:g}) {shift:.2e} m" for eps, shift in shifts.items())
-          + f"; so 1e-7 m allows a field error of {allowed:.2e} of |E| all one way")
+          + f"; so 1e-7 m allows a field error of {along:.2e} of |E| along E")
     model = pack(scenario, thermal=False)
     times = scenario.release_times()
     initial = release_states(scenario.arm, times, scenario.extrusion.velocity,
@@ -125,6 +129,15 @@ def main() -> None:
     e = [np.zeros(count + 8) for _ in range(3)]
     field_at_many(x, y, z, count, model.arrays.pixels, float(model.arrays.softening2), *e)
     field = np.stack([c[:count] for c in e], axis=1)
+    x32, y32, z32 = (np.asarray(c, np.float32) for c in (x, y, z))
+    e32 = [np.zeros(count + 8, np.float32) for _ in range(3)]
+    field_at_many(x32, y32, z32, count, model.arrays.pixels_single,
+                  np.float32(model.arrays.softening2), *e32)
+    single_error = float(np.max(np.linalg.norm(np.stack([c[:count] for c in e32], axis=1)
+                                               - field, axis=1) / np.linalg.norm(field, axis=1)))
+    cancelling = 1e-7 * single_error / single_shift
+    print(f"the float32 sum errs by up to {single_error:.2e} of |E| at these states; by its "
+          f"shift, 1e-7 m allows {cancelling:.2e} of errors that cancel as its do")
     height = states[:, 1] - float(model.arrays.pixels[1].max())
     begins = np.ones(count, bool)
     begins[starts[1:] - 1] = False  # a droplet's landing state begins no step
@@ -148,10 +161,11 @@ def main() -> None:
         return (f"order {row[0]}, k = {row[1]}, h = {row[2]} m: {row[3]:.3f} of the steps "
                 f"summed, largest error {row[4]:.2e}, RMS {row[6]:.2e}")
 
-    within = [row for row in rows if row[4] <= allowed]
-    if within:
-        print(f"cheapest within {allowed:.2e} at its largest: "
-              + named(min(within, key=lambda row: row[3])))
+    for allowed in (along, cancelling):
+        within = [row for row in rows if row[4] <= allowed]
+        if within:
+            print(f"cheapest within {allowed:.2e} at its largest: "
+                  + named(min(within, key=lambda row: row[3])))
     cheap = [row for row in rows if row[3] <= args.share]
     if cheap:
         print(f"summing at most {args.share} of the steps, the least largest error: "
