@@ -26,6 +26,8 @@ from robotprint import cli
 
 SMALL = ["--set", "numerics.duration=0.03", "--set", "numerics.settling_time=0.5"]
 SIM = ["simulate", "assignment", "--out", "o", *SMALL]
+STACK = ["simulate", "example", "--out", "o", "--set", "numerics.duration=0.01", "--set",
+         "contact.capture=rest", "--set", "physics.deposition=stack"]
 OPT = ["optimize", "part2", "--target", "target.npz", "--out", "o"]
 
 
@@ -181,6 +183,13 @@ CASES = [
      "0.6 s make 3.6e+16 steps of dt = 1e-16 s"),
     (["show", "example", "--set", f"numerics.release_interval={10**400}"],
      "numerics.duration: must be at least dt * release_interval"),
+    # a contact too stiff to follow in sub-steps, or whose step is not a number
+    (STACK + ["--set", "contact.stiffness=1e308"],
+     "contact.stiffness: 1e+308 needs 3.83e+153 sub-steps of each dt = 0.0001 s"),
+    (STACK + ["--set", "contact.law=hertz", "--set", "contact.youngs_modulus=1e308"],
+     "contact.youngs_modulus: 1e+308 needs 7.84e+121 sub-steps"),
+    (STACK + ["--set", "contact.law=hertz", "--set", "contact.youngs_modulus=5e-324"],
+     "contact.youngs_modulus: 4.94066e-324 makes a contact whose time step is not a number"),
     (SIM + ["--set", "numerics.domain_radius=1e200"], "numerics.domain_radius"),
     (SIM + ["--set", "numerics.scheme=euler"], "numerics.scheme"),
     (SIM + ["--set", "numerics.field_precision=half"], "numerics.field_precision"),

@@ -41,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from robotprint.errors import InputError
 from robotprint.integrate.compose import kernels
 from robotprint.integrate.containers import Outcome
 from robotprint.integrate.schemes import get_scheme
@@ -115,12 +116,36 @@ def many_body(scenario: Any) -> bool:
             or scenario.physics.deposition != "point")
 
 
+#: Most sub-steps of a contact in one dt (capture = rest); a stiffer contact is refused.
+MAX_CONTACT_SUBSTEPS = 1e6
+
+
 def global_step(scenario: Any) -> float:
-    """The many-body step h, s: dt, or dt / ceil(dt / contact step) with capture = rest."""
+    """The many-body step h, s: dt, or dt / ceil(dt / contact step) with capture = rest.
+
+    Raises
+    ------
+    InputError
+        When a contact would need more than :data:`MAX_CONTACT_SUBSTEPS` sub-steps of a
+        dt (or its step is not a number), naming ``contact.stiffness`` or, for the Hertz
+        law, ``contact.youngs_modulus``.
+    """
     dt = float(scenario.numerics.dt)
     if scenario.physics.deposition == "stack" and scenario.contact.capture == "rest":
         props = droplet_properties(scenario.droplet, scenario.material)
-        return dt / math.ceil(dt / pack_contact(scenario, props.mass).step)
+        substeps = dt / pack_contact(scenario, props.mass).step
+        if not substeps <= MAX_CONTACT_SUBSTEPS:
+            name = ("contact.youngs_modulus" if scenario.contact.law == "hertz"
+                    else "contact.stiffness")
+            value = getattr(scenario.contact, name.split(".")[1])
+            if not math.isfinite(substeps):
+                raise InputError(f"{name}: {value:g} makes a contact whose time step is not "
+                                 "a number; give a value nearer the default")
+            raise InputError(
+                f"{name}: {value:g} needs {substeps:.3g} sub-steps of each dt = {dt:g} s to "
+                f"follow a contact, more than {MAX_CONTACT_SUBSTEPS:g}; give a softer contact "
+                "or a smaller dt")
+        return dt / max(1, math.ceil(substeps))  # a contact too soft to resolve: one step
     return dt
 
 

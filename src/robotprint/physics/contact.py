@@ -202,15 +202,15 @@ def pack_contact(scenario, mass: float) -> ContactParameters:
         if law == HERTZ:
             k = 4.0 / 3.0 * c.youngs_modulus * math.sqrt(r_eff)
             damping = hertz_damping(c.restitution) * math.sqrt(k * m_eff)
-            peak = (15.0 * m_eff * IMPACT_SPEED**2 / (16.0 * c.youngs_modulus
-                                                      * math.sqrt(r_eff))) ** 0.4
+            peak = (15.0 * m_eff * IMPACT_SPEED**2 / (16.0 * math.sqrt(r_eff))
+                    / c.youngs_modulus) ** 0.4  # E last: 16 E overflows for E near 1e308
             stiffness = 1.5 * k * math.sqrt(peak)
         else:
             k = c.stiffness
             damping = 2.0 * damping_ratio(c.restitution) * math.sqrt(k * m_eff)
             stiffness = k
-        return ((float(law), k, damping, c.adhesion, c.friction),
-                STEP_FRACTION * math.sqrt(m_eff / stiffness))
+        step = STEP_FRACTION * math.sqrt(m_eff / stiffness) if stiffness else math.inf
+        return (float(law), k, damping, c.adhesion, c.friction), step
 
     pair, s1 = one(mass / 2.0, radius / 2.0)
     fixed, s2 = one(mass, radius / 2.0)
