@@ -121,7 +121,9 @@ CASES = [
     (["simulate", "assignment", "--out", "o", "--set", "numerics.dt=1e-12"],
      "numerics.max_droplets"),
     (["simulate", "assignment", "--out", "o", "--set", "numerics.duration=1e300",
-      "--set", "numerics.dt=1e-300"], "numerics.dt"),
+      "--set", "numerics.dt=1e-300"], "numerics.dt: dt = 1e-300 s over numerics.duration = "
+     "1e+300 s releases too many droplets, more than numerics.max_droplets = 10000000; raise "
+     "numerics.max_droplets or release fewer"),
     (SIM + ["--set", "bed.pixels=true"], "bed.pixels"),
     (SIM + ["--set", "bed.pixels=5.5"], "bed.pixels"),
     (SIM + ["--set", "bed.pixels=0"], "bed.pixels"),

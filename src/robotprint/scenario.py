@@ -365,11 +365,12 @@ class Numerics(_Section):
         count = ratio / min(self.release_interval, 2**62)  # an int beyond 1e308 is no float
         if not math.isfinite(ratio) or count > self.max_droplets:
             shown = f"{count:.3g}" if math.isfinite(count) else "too many"
+            memory = (f" (about {_BYTES_PER_DROPLET * count / GIB:.3g} GiB of memory)"
+                      if math.isfinite(count) else "")
             raise ValueError(
                 f"numerics.dt: dt = {self.dt:g} s over numerics.duration = {self.duration:g} s "
                 f"releases {shown} droplets, more than numerics.max_droplets = "
-                f"{self.max_droplets}; raise numerics.max_droplets (about "
-                f"{_BYTES_PER_DROPLET * count / GIB:.3g} GiB of memory) or release fewer"
+                f"{self.max_droplets}; raise numerics.max_droplets{memory} or release fewer"
             )
         if self.release_steps < self.release_interval:
             raise ValueError(
