@@ -376,7 +376,7 @@ class Numerics(_Section):
             raise ValueError(
                 "numerics.duration: must be at least dt * release_interval (one droplet)"
             )
-        settling = 0.2 * self.duration if self.settling_time is None else self.settling_time
+        settling = self.settling
         steps = (self.duration + settling) / self.dt
         if not steps <= MAX_TOTAL_STEPS:  # beyond, the step count overflows or loses steps
             shown = f"{steps:.3g}" if math.isfinite(steps) else "too many"
@@ -400,10 +400,14 @@ class Numerics(_Section):
         return int(round(self.duration / self.dt))
 
     @property
+    def settling(self) -> float:
+        """The settling time in effect, s: ``settling_time``, or 0.2 T when it is not set."""
+        return 0.2 * self.duration if self.settling_time is None else self.settling_time
+
+    @property
     def total_steps(self) -> int:
         """Steps of the whole run, extrusion plus settling: round((T + settling) / dt)."""
-        settling = 0.2 * self.duration if self.settling_time is None else self.settling_time
-        return int(round((self.duration + settling) / self.dt))
+        return int(round((self.duration + self.settling) / self.dt))
 
 
 #: Most steps a run may count, T + settling over dt: 2^53, beyond which a float64 step
