@@ -629,11 +629,11 @@ def test_late_bad_input_removes_the_folders_the_run_made_and_only_those(
     assert sorted(workdir.rglob("*")) == before  # a's own time changed, not what it holds
 
 
-@pytest.mark.parametrize("optimizer", [
-    pytest.param("ga", marks=pytest.mark.filterwarnings("error::RuntimeWarning")), "cma", "de"])
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.parametrize("optimizer", ["ga", "cma", "de"])
 def test_best_json_is_valid_json_when_no_design_can_be_scored(tmp_path, optimizer):
     """Rates near 1e300 rad/s overflow the free-fall closed form: every cost is NaN, said
-    in the run's warning (the GA's: not in NumPy's overflow warnings). CMA-ES and
+    in the run's warning, not in NumPy's overflow warnings (nor in cma's). CMA-ES and
     differential evolution ended in a TypeError, holding no design."""
     import robotprint as rp
     from robotprint.design.space import load_design

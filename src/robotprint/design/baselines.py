@@ -73,7 +73,14 @@ def run_cma(problem: Problem, seed: int, tolerance: float = 1e-6,
     import cma  # here, not at the top: importing it takes about a second
 
     es = cma.CMAEvolutionStrategy(rng.random(space.size), 0.3, options)
-    while not es.stop() and track.best >= tolerance:
+
+    def stopping() -> bool:
+        # With every cost inf (no design scores) cma's own criteria subtract inf from inf;
+        # the run says so in its warning, not in NumPy's.
+        with np.errstate(invalid="ignore"):
+            return bool(es.stop())
+
+    while not stopping() and track.best >= tolerance:
         unit = np.array(es.ask())
         costs = track(space.lower + space.width * unit)
         es.tell(list(unit), list(costs))
