@@ -135,16 +135,15 @@ def global_step(scenario: Any) -> float:
         props = droplet_properties(scenario.droplet, scenario.material)
         substeps = dt / pack_contact(scenario, props.mass).step
         if not substeps <= MAX_CONTACT_SUBSTEPS:
-            name = ("contact.youngs_modulus" if scenario.contact.law == "hertz"
-                    else "contact.stiffness")
-            value = getattr(scenario.contact, name.split(".")[1])
+            name = "youngs_modulus" if scenario.contact.law == "hertz" else "stiffness"
+            value = getattr(scenario.contact, name)
             if not math.isfinite(substeps):
-                raise InputError(f"{name}: {value:g} makes a contact whose time step is not "
-                                 "a number; give a value nearer the default")
+                raise InputError(f"contact.{name}: {value:g} makes a contact whose time step "
+                                 "is not a number; give a value nearer the default")
             raise InputError(
-                f"{name}: {value:g} needs {substeps:.3g} sub-steps of each dt = {dt:g} s to "
-                f"follow a contact, more than {MAX_CONTACT_SUBSTEPS:g}; give a softer contact "
-                "or a smaller dt")
+                f"contact.{name}: {value:g} needs {substeps:.3g} sub-steps of each dt = "
+                f"{dt:g} s to follow a contact, more than {MAX_CONTACT_SUBSTEPS:g}; give a "
+                "softer contact or a smaller dt")
         return dt / max(1, math.ceil(substeps))  # a contact too soft to resolve: one step
     return dt
 
