@@ -89,10 +89,11 @@ def replay(field, height, starts, order, every, near):
     return summed, errors
 
 
-def landing_shift(scenario, other) -> float:
-    """Largest distance between the two runs' landing points (m)."""
-    a, b = rp.simulate(scenario).landing_position, rp.simulate(other).landing_position
-    return float(np.nanmax(np.linalg.norm(a - b, axis=1)))
+def landing_shift(reference: np.ndarray, other) -> float:
+    """Largest distance between the ``reference`` landing points (N, 3) m and those of a
+    run of the scenario ``other`` (m)."""
+    landing = rp.simulate(other).landing_position
+    return float(np.nanmax(np.linalg.norm(landing - reference, axis=1)))
 
 
 def main() -> None:
@@ -106,8 +107,9 @@ def main() -> None:
     def scaled(eps: float):
         return double.with_overrides({"bed.pixel_charge": (1 + eps) * scenario.bed.pixel_charge})
 
-    shifts = {eps: landing_shift(double, scaled(eps)) for eps in (1e-7, 1e-6, 1e-5)}
-    single_shift = landing_shift(double, scenario)
+    reference = rp.simulate(double).landing_position
+    shifts = {eps: landing_shift(reference, scaled(eps)) for eps in (1e-7, 1e-6, 1e-5)}
+    single_shift = landing_shift(reference, scenario)
     along = 1e-7 / (shifts[1e-6] / 1e-6)
     print("landing points against the float64 sum, largest shift: the float32 sum "
           f"{single_shift:.2e} m; "
