@@ -552,6 +552,23 @@ def test_overflowing_temperatures_reach_no_result_as_nan(workdir, monkeypatch, c
     assert not (workdir / "o").exists()
 
 
+def test_a_figure_matplotlib_cannot_draw_ends_in_one_line_and_keeps_the_results(
+        workdir, monkeypatch, capsys):
+    """A bed 1e308 m wide is a valid float whose axis Matplotlib cannot tick (its range
+    overflows): the run ends with exit 1 and one line naming the figure, not a
+    traceback, and the results written before it stay, under a manifest marked failed."""
+    import robotprint as rp
+
+    code, out, err = run_cli(SIM + ["--set", "bed.size=1e308", "--no-compare"],
+                             monkeypatch, capsys)
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1, err
+    assert lines[0].startswith("robotprint: error: cannot draw '"), lines[0]
+    assert "Matplotlib" in lines[0] and "the results written before it are in 'o'" in lines[0]
+    assert rp.Result.load(workdir / "o").scenario.bed.size == 1e308
+    assert json.loads((workdir / "o" / "manifest.json").read_text())["status"] == "failed"
+
+
 def test_droplets_that_could_not_be_integrated_are_named_in_a_warning(workdir, monkeypatch,
                                                                       capsys):
     """24 steps are too few for some of dopri5's flights: those droplets fail, the others

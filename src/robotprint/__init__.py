@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from robotprint.errors import InputError, RobotprintError
+from robotprint.errors import DrawingError, InputError, RobotprintError
 from robotprint.scenario import Scenario, load_scenario, preset_names
 
 __version__ = "0.1.0"
@@ -41,6 +41,7 @@ _LAZY = {
 }
 
 __all__ = [
+    "DrawingError",
     "InputError",
     "Result",
     "RobotprintError",

@@ -33,7 +33,7 @@ import numpy as np
 import typer
 
 from robotprint import __version__, atomic
-from robotprint.errors import InputError
+from robotprint.errors import DrawingError, InputError
 from robotprint.outdir import OutputFolder, command_line
 from robotprint.scenario import check_memory, design_names, load_scenario, preset_names
 
@@ -176,6 +176,10 @@ def _work(task: Callable[[], Any], folder: Any = None,
             verb = "cannot write" if inside or error.filename is None else "cannot use"
             typer.echo(f"robotprint: error: {verb} {where}{error.strerror or error}",
                        err=True)
+            raise typer.Exit(1)
+        if isinstance(error, DrawingError):
+            kept = f"; the results written before it are in '{folder.path}'" if folder else ""
+            typer.echo(f"robotprint: error: {error}{kept}", err=True)
             raise typer.Exit(1)
         raise error
     if folder is not None:

@@ -28,6 +28,21 @@ class InputError(RobotprintError, ValueError):
         super().__init__(" ".join(str(message).split()))
 
 
+class DrawingError(RobotprintError):
+    """Matplotlib could not draw a figure of valid results, e.g. coordinates near the
+    largest float, whose ticks it cannot place. The results written before it are kept;
+    the command line prints the one-line message and exits with status 1.
+
+    Parameters
+    ----------
+    message : str
+        One line: the figure's file and Matplotlib's reason.
+    """
+
+    def __init__(self, message: str) -> None:
+        super().__init__(" ".join(str(message).split()))
+
+
 def check_whole_number(name: str, value: Any, minimum: int, optional: bool = False) -> None:
     """Refuse a Python argument ``name`` that is not a whole number >= ``minimum`` (None
     also allowed if ``optional``), with an :class:`InputError` naming it."""

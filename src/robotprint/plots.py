@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import LogLocator, MaxNLocator, NullFormatter
 
 from robotprint import atomic
+from robotprint.errors import DrawingError
 from robotprint.physics.kinematics import arm_joints
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -246,12 +247,24 @@ TEMPERATURE_HEADER = ["", "min landing [K]", "median landing [K]", "mean landing
 
 
 def save(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
-    """Save a figure atomically (the format follows the suffix)."""
+    """Save a figure atomically (the format follows the suffix).
+
+    Raises
+    ------
+    DrawingError
+        If Matplotlib cannot draw it (its ticks or layout overflow); nothing is written.
+    """
     path = Path(path)
-    if fig.get_layout_engine() is not None:
-        fig.canvas.draw()  # a first pass: constrained layout settles over two draws
-    with atomic.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+    try:
+        # Matplotlib's own overflow warnings would precede the one line of the error
+        with np.errstate(over="ignore", invalid="ignore"):
+            if fig.get_layout_engine() is not None:
+                fig.canvas.draw()  # a first pass: constrained layout settles over two draws
+            with atomic.atomic_path(path) as tmp:
+                fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
+    except (ValueError, ArithmeticError) as exc:
+        raise DrawingError(f"cannot draw '{path.name}' (Matplotlib: {type(exc).__name__}: "
+                           f"{exc}), perhaps for coordinates too large to plot") from exc
     return path
 
 
