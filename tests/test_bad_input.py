@@ -380,6 +380,7 @@ DESIGN_CASES = [
     (BASE + "[ga]\ntolerance = nan\n", "ga.tolerance"),
     (BASE + "[refine]\nenabled = 'yes'\n", "refine.enabled"),
     (BASE + "[refine]\nsigma = inf\n", "refine.sigma"),
+    (BASE + "[refine]\nmethod = 'cma'\nsigma = 1e-315\n", "refine.sigma: must be at least 1e-10 (got 1e-315)"),
     (BASE + "[refine]\nmax_evaluations = 1e12\n", "refine.max_evaluations"),
     (BASE + "[objective]\nmodel = 'exact'\n", "objective.model"),
     ("colour = 'red'\n" + BASE, "colour: unknown key"),

@@ -134,8 +134,9 @@ class RefineSettings(_Table):
         "least_squares", description="least_squares: bounded Levenberg-Marquardt least "
         "squares on the residuals (smooth objectives); cma: a local CMA-ES polish from the "
         "best design, derivative-free (the `seed` scheme's landing clamp makes the cost rough)")
-    sigma: Finite = Field(0.02, gt=0.0, le=0.5,
-                          description="cma: initial step, as a fraction of the search box")
+    sigma: Finite = Field(0.02, ge=1e-10, le=0.5,
+                          description="cma: initial step, as a fraction of the search box "
+                          "(a smaller one ends at once: CMA-ES stops at steps of 1e-11)")
     rounds: Integer = Field(1, ge=1, le=100, description="cma: polish rounds, each restarted "
                             "from the best so far with half the step")
     starts: Integer = Field(4, ge=1, le=1000,
