@@ -380,7 +380,8 @@ DESIGN_CASES = [
     (BASE + "[ga]\ntolerance = nan\n", "ga.tolerance"),
     (BASE + "[refine]\nenabled = 'yes'\n", "refine.enabled"),
     (BASE + "[refine]\nsigma = inf\n", "refine.sigma"),
-    (BASE + "[refine]\nmethod = 'cma'\nsigma = 1e-315\n", "refine.sigma: must be at least 1e-10 (got 1e-315)"),
+    (BASE + "[refine]\nmethod = 'cma'\nsigma = 1e-315\n",
+     "refine.sigma: must be at least 1e-10 (got 1e-315)"),
     (BASE + "[refine]\nmax_evaluations = 1e12\n", "refine.max_evaluations"),
     (BASE + "[objective]\nmodel = 'exact'\n", "objective.model"),
     ("colour = 'red'\n" + BASE, "colour: unknown key"),
@@ -408,6 +409,49 @@ def test_broken_design_files(workdir, monkeypatch, capsys, body, words):
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and words in lines[0], err
     assert _snapshot(workdir) == before
+
+
+HYBRID_ONE_SCALAR = ('[objective]\nmodel = "full"\n[parameters]\n"arm.rates[0]" = [15.0, 16.0]\n'
+                     '"bed.pixel_charge" = {bounds = [-3e-4, 0.0], start = -8e-5}\n')
+
+
+@pytest.mark.parametrize("body, optimizer, words", [
+    (BASE, "cma", "--optimizer: 'cma' needs at least two design parameters (pycma does not "
+     "support a search in 1-D); this design has one: use ga or de"),
+    (BASE + "[refine]\nmethod = 'cma'\n", "ga", "refine.method: 'cma' needs at least two "
+     "design parameters"),
+    (BASE + "[refine]\nmethod = 'cma'\n", "de", "use 'least_squares'"),
+    (HYBRID_ONE_SCALAR, "hybrid", "hybrid.first: 'cma' needs at least two design parameters "
+     "(pycma does not support a search in 1-D); this design has one scalar parameter: use "
+     "'ga'"),
+])
+def test_cma_es_on_one_dimension_is_refused_before_anything_is_written(
+        workdir, monkeypatch, capsys, body, optimizer, words):
+    """pycma does not support a search in one dimension (its step-size bounds fail on
+    some runs), so CMA-ES as the optimizer, the hybrid's first stage or the refinement of a
+    one-parameter search is refused in one line, at the command line and in Python."""
+    path = design(workdir, body)
+    before = _snapshot(workdir)
+    code, _, err = run_cli(["optimize", path, "--target", "target.npz", "--out", "o",
+                            "--optimizer", optimizer], monkeypatch, capsys)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and words in lines[0], err
+    assert _snapshot(workdir) == before
+    with pytest.raises(rp.InputError, match=re.escape(words.replace("--optimizer", "optimizer"))):
+        rp.optimize(rp.load_design(path), workdir / "target.npz", optimizer=optimizer,
+                    out=workdir / "api")
+    assert not (workdir / "api").exists()
+
+
+def test_cma_es_runs_on_two_dimensions(workdir):
+    """The check refuses one dimension only: CMA-ES on two parameters runs, and so does
+    the refinement by CMA-ES of a two-parameter GA run (a few evaluations each)."""
+    two = design(workdir, BASE + '"arm.rates[1]" = [-0.3, -0.1]\n[ga]\npopulation = 8\n'
+                 'parents = 2\ngenerations = 2\n[refine]\nmethod = "cma"\nstarts = 1\n'
+                 'max_evaluations = 20\n', "two.toml")
+    for optimizer in ("cma", "ga"):
+        result = rp.optimize(rp.load_design(two), workdir / "target.npz", optimizer=optimizer)
+        assert np.isfinite(result.cost)
 
 
 def _altered(path: Path, key: str, row: int, column: int | None, value: float) -> dict:

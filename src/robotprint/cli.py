@@ -436,6 +436,7 @@ def optimize(
         OPTIMIZERS,
         OUTPUTS,
         RESUMABLE,
+        check_cma_dimensions,
         resume_point,
         run_identity,
     )
@@ -455,6 +456,7 @@ def optimize(
                              f"(got {workers})")
         loaded = _ga_settings(load_design(design, overrides or []), population, parents,
                               children, mating_range, generations, tol, refine)
+        check_cma_dimensions(loaded, optimizer, "--optimizer")
         points = load_target(target, loaded.scenario.release_times().size)
         meta = read_target_meta(target)
         identity = run_identity(loaded, points, seed, optimizer)

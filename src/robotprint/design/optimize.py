@@ -234,6 +234,7 @@ def optimize(
         raise InputError("force: give out, the folder whose earlier run to replace")
     if resume and optimizer not in RESUMABLE:
         raise InputError(f"resume: {NOT_RESUMABLE} (optimizer '{optimizer}' keeps none)")
+    check_cma_dimensions(design, optimizer, "optimizer")
     if optimizer in ("gradient", "hybrid"):  # the hybrid's, before its first stage
         from robotprint.design.sensitivity import check_derivatives
 
@@ -264,6 +265,38 @@ def optimize(
     finally:
         if own_executor:
             pool.close()
+
+
+def check_cma_dimensions(design: Design, optimizer: str, flag: str = "optimizer") -> None:
+    """Refuse CMA-ES where it would search one dimension, which pycma does not support
+    (its step-size bounds fail on it); before a run, so nothing is written.
+
+    Parameters
+    ----------
+    design : Design
+    optimizer : str
+        One of :data:`OPTIMIZERS`.
+    flag : str
+        How the optimizer is named in the message: ``"optimizer"`` or ``"--optimizer"``.
+
+    Raises
+    ------
+    InputError
+        ``optimizer = "cma"``, a hybrid whose first stage is CMA-ES on one scalar
+        parameter, or a CMA-ES refinement (``refine.method = "cma"``) of one parameter.
+    """
+    spec, size = design.spec, design.space.size
+    why = "needs at least two design parameters (pycma does not support a search in 1-D)"
+    if optimizer == "cma" and size == 1:
+        raise InputError(f"{flag}: 'cma' {why}; this design has one: use ga or de")
+    if optimizer == "hybrid" and spec.hybrid.first == "cma" \
+            and design.space.scalar_columns.size == 1:
+        raise InputError(f"hybrid.first: 'cma' {why}; this design has one scalar parameter: "
+                         "use 'ga'")
+    refined = spec.refine.enabled and optimizer in ("ga", "cma", "de")
+    if refined and spec.refine.method == "cma" and size == 1:
+        raise InputError(f"refine.method: 'cma' {why}; this design has one: use "
+                         "'least_squares'")
 
 
 def resume_point(checkpoint: Path, identity: str, design: Design, optimizer: str,
