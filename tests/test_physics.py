@@ -274,6 +274,33 @@ def test_conduction_into_the_bed_has_the_rate_k_a_over_d_m_c(assignment):
                                atol=1e-7)
 
 
+def test_a_series_of_frames_follows_the_cooling_on_the_bed_as_its_closed_form(small):
+    """Result.temperatures_along (the frames of an animation or a VTK series) follows each
+    landed droplet from frame to frame, not from its landing each time: with conduction
+    alone on the bed its temperature is 300 + (theta_L - 300) exp(-4.1538 (t - t_L)) K
+    (the rate above), met to 1e-7 K at each of 40 times, as temperatures_at meets it."""
+    from robotprint.runs import recording_interval
+
+    sc = only(small, gravity="uniform", conduction="on")
+    result = rp.simulate(sc, record_interval=recording_interval(sc))
+    times = np.linspace(0.0, sc.end_time(), 40)
+    along = list(result.temperatures_along(times))
+    assert len(along) == times.size and result.landed.all()
+    for t, (present, theta) in zip(times, along, strict=True):
+        on_bed = result.landing_time <= t
+        assert on_bed.sum() > 0 or t < result.landing_time.min()
+        exact = 300.0 + (result.landing_temperature - 300.0) * np.exp(
+            -4.153846153846154 * (t - result.landing_time))
+        np.testing.assert_allclose(theta[on_bed], exact[on_bed], rtol=0, atol=1e-7)
+        np.testing.assert_allclose(result.temperatures_at(t)[1][on_bed], exact[on_bed],
+                                   rtol=0, atol=1e-7)
+        np.testing.assert_array_equal(present, result.release_time <= t)
+        flying = present & ~on_bed  # in flight the temperature is the recorded state's
+        np.testing.assert_array_equal(theta[flying], result.temperatures_at(t)[1][flying])
+    with pytest.raises(rp.InputError, match="times: must not decrease"):
+        result.temperatures_along([0.2, 0.1])
+
+
 def test_on_the_bed_the_drop_loses_heat_through_its_exposed_area(assignment):
     sc = only(assignment, convection="fixed")
     exposed = math.pi * 1e-6 + 2 * math.pi * 1e-3 * (4e-3 / 3)  # 11/3 pi R^2

@@ -75,11 +75,13 @@ def animate(results: list[Result], path: str | Path, frames: int = 90, fps: int 
         shown = Progress(frames, f"animating {path.name}", unit="frame", enabled=progress)
         try:
             times = frame_times(results[0], frames)
+            cooling = [res.temperatures_along(times) for res in results]
             for k, t in enumerate(times):
-                for ax, res, title in zip(axes, results, titles, strict=True):
+                for ax, res, title, temperatures in zip(axes, results, titles, cooling,
+                                                        strict=True):
                     ax.cla()
                     present, pos = res.positions_at(float(t))
-                    _, theta = res.temperatures_at(float(t))
+                    _, theta = next(temperatures)
                     ax.scatter(pos[present, 0], pos[present, 2], pos[present, 1], s=4,
                                c=theta[present], cmap="coolwarm", norm=norm)
                     arm_time = min(float(t), res.scenario.numerics.duration)

@@ -543,9 +543,9 @@ def export_vtk(result: Result, folder: str | Path, frames: int | None = None,
         series = []
         count = default_frames(result.scenario.end_time()) if frames is None else frames
         times = np.linspace(0.0, result.scenario.end_time(), count)
-        for j, t in enumerate(times):
+        for j, (t, (_, theta)) in enumerate(zip(times, result.temperatures_along(times),
+                                                strict=True)):
             present, pos = result.positions_at(float(t))
-            _, theta = result.temperatures_at(float(t))
             keep = present & np.isfinite(pos).all(axis=1) & np.isfinite(theta)
             name = f"droplets_{j:04d}.vtk"
             atomic.write_text(folder / name, _vtk_points(

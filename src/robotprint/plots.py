@@ -441,10 +441,14 @@ def snapshots(result: Result, times: Any, title: str) -> Figure:
     lo_t, hi_t = sc.bed.temperature, sc.droplet.initial_temperature
     half = sc.bed.size / 2
     art = None
+    times = np.asarray(times, dtype=float).ravel()
+    order = np.argsort(times, kind="stable")
+    cooled = dict(zip(order.tolist(), (theta for _, theta in
+                                       result.temperatures_along(times[order])), strict=True))
     for k, t in enumerate(times):
         ax = fig.add_subplot(2, 3, k + 1, projection="3d")
         present, pos = result.positions_at(float(t))
-        _, theta = result.temperatures_at(float(t))
+        theta = cooled[k]
         art = ax.scatter(pos[present, 0], pos[present, 2], pos[present, 1], s=5,
                          c=theta[present], cmap="coolwarm", vmin=lo_t, vmax=hi_t)
         arm = arm_joints(sc.arm, min(float(t), sc.numerics.duration))

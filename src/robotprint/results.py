@@ -8,6 +8,7 @@ trajectories, the states in flight. ``save`` writes ``result.npz`` and the resol
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -153,6 +154,45 @@ class Result:
                                          t - self.landing_time[on_bed],
                                          self.landing_position[on_bed])
         return present, theta
+
+    def temperatures_along(self, times: Any) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Temperature of each droplet at each of ``times`` (s, non-decreasing), in turn.
+
+        Yields what :meth:`temperatures_at` returns, (present (N,), theta (N,) K), but
+        follows the droplets on the bed from one time to the next rather than from their
+        landing at every time: a series of F frames costs about what the last frame alone
+        does, not F times it. The steps differ, so the temperatures on the bed differ
+        from :meth:`temperatures_at`'s by RK4's error at steps of at most 2 ms, about
+        1e-9 K.
+
+        Raises
+        ------
+        InputError
+            If ``times`` decrease.
+        """
+        times = np.asarray(times, dtype=float).ravel()
+        if times.size > 1 and not np.all(np.diff(times) >= 0):
+            raise InputError("times: must not decrease (give them sorted)")
+        if self.model is None:
+            self.model = pack(self.scenario, field_on=self.field_on)
+        return self._cooling(times)
+
+    def _cooling(self, times: np.ndarray) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        bed = np.zeros(self.count, dtype=bool)  # followed on the bed up to the last time
+        theta_bed = np.empty(self.count)
+        last = -np.inf
+        for t in times:
+            present, states = self._states_at(float(t))
+            theta = states[:, 6].copy()
+            on_bed = self.landed & (self.landing_time <= t)
+            fresh = on_bed & ~bed
+            start = np.where(fresh, self.landing_temperature, theta_bed)[on_bed]
+            since = np.where(fresh, self.landing_time, last)[on_bed]
+            theta_bed[on_bed] = bed_temperatures(self.model, start, t - since,
+                                                 self.landing_position[on_bed])
+            theta[on_bed] = theta_bed[on_bed]
+            bed, last = on_bed, float(t)
+            yield present, theta
 
     def _states_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         present = self.release_time <= t
