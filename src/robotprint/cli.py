@@ -456,7 +456,8 @@ def optimize(
                              f"(got {workers})")
         loaded = _ga_settings(load_design(design, overrides or []), population, parents,
                               children, mating_range, generations, tol, refine)
-        check_cma_dimensions(loaded, optimizer, "--optimizer")
+        if optimizer == "cma":  # here to name the option; the others' checks come first
+            check_cma_dimensions(loaded, optimizer, "--optimizer")
         points = load_target(target, loaded.scenario.release_times().size)
         meta = read_target_meta(target)
         identity = run_identity(loaded, points, seed, optimizer)

@@ -234,11 +234,11 @@ def optimize(
         raise InputError("force: give out, the folder whose earlier run to replace")
     if resume and optimizer not in RESUMABLE:
         raise InputError(f"resume: {NOT_RESUMABLE} (optimizer '{optimizer}' keeps none)")
-    check_cma_dimensions(design, optimizer, "optimizer")
     if optimizer in ("gradient", "hybrid"):  # the hybrid's, before its first stage
         from robotprint.design.sensitivity import check_derivatives
 
         check_derivatives(design)
+    check_cma_dimensions(design, optimizer)
     if isinstance(out, OutputFolder) and not out.locked:
         raise ValueError("out: an OutputFolder must be held by its caller (acquire() it)")
     folder = out if isinstance(out, OutputFolder) else None
