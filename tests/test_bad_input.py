@@ -49,6 +49,7 @@ def workdir(tmp_path, monkeypatch):
     """A working folder with a valid target (the Part 2 design's free fall) and the
     broken files some cases name."""
     from robotprint.io import course_target, save_target
+    from robotprint.scenario import read_toml
 
     monkeypatch.chdir(tmp_path)
     points = course_target()
@@ -58,6 +59,9 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "broken.toml").write_text("[arm]\nrates = [1, 2\n")
     (tmp_path / "folder.toml").mkdir()
     (tmp_path / "unknown.toml").write_text("[arm]\ncolour = 'red'\n")
+    # each kind of file given where the other belongs
+    (tmp_path / "a-design.toml").write_text(read_toml("part2", kind="design")[1])
+    (tmp_path / "a-scenario.toml").write_text("name = 'mine'\n[arm]\nrates = [1.0, 2.0, 3.0]\n")
     (tmp_path / "both.toml").write_text(
         "[bed]\npattern = 'cross'\npixel_mask = " + json.dumps([[True] * 10] * 10) + "\n")
     save_target(points * 1e300, tmp_path / "far.npz")
@@ -184,7 +188,13 @@ CASES = [
       "numerics.dt=1e-16"], "numerics.dt: numerics.duration = 3 s and a settling time of "
      "0.6 s make 3.6e+16 steps of dt = 1e-16 s"),
     (["show", "example", "--set", f"numerics.release_interval={10**400}"],
-     "numerics.duration: must be at least dt * release_interval"),
+     "numerics.release_interval: about 1e400 steps of numerics.dt = 0.0001 s outlast "
+     "numerics.duration = 1 s, so no droplet is released; give at most 10000"),
+    (SIM + ["--set", "numerics.release_interval=31"], "numerics.release_interval: 31 steps of "
+     "numerics.dt = 0.001 s outlast numerics.duration = 0.03 s, so no droplet is released; "
+     "give at most 30, or"),
+    (SIM + ["--set", "numerics.duration=1e-4"], "numerics.duration: 0.0001 s is shorter than "
+     "one step of numerics.dt = 0.001 s, so no droplet is released"),
     # a contact too stiff to follow in sub-steps, or whose step is not a number
     (STACK + ["--set", "contact.stiffness=1e308"],
      "contact.stiffness: 1e+308 needs 3.83e+153 sub-steps of each dt = 0.0001 s"),
@@ -232,6 +242,12 @@ CASES = [
     (["simulate", "missing.toml", "--out", "o"], "cannot read"),
     (["simulate", "no-such-preset", "--out", "o"], "neither a file nor a preset"),
     (["simulate", "unknown.toml", "--out", "o"], "arm.colour: unknown key"),
+    (["simulate", "a-design.toml", "--out", "o"], "scenario: 'a-design.toml' is a design file "
+     "(it has [parameters]), not a scenario: give it to robotprint optimize"),
+    (["show", "a-design.toml"], "'a-design.toml' is a design file"),
+    (["optimize", "a-scenario.toml", "--target", "target.npz", "--out", "o"],
+     "design: 'a-scenario.toml' is a scenario file, not a design: a design names its "
+     "[parameters]"),
     (["simulate", "both.toml", "--out", "o"], "bed.pattern"),
     (["simulate", "--out", "o"], "SCENARIO"),
     (["simulate", "assignment"], "--out"),

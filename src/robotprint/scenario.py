@@ -204,7 +204,10 @@ class Bed(_Section):
         for name in ("pixel_charge", "pixel_mask"):
             table = getattr(self, name)
             if isinstance(table, list) and (len(table) != n or any(len(r) != n for r in table)):
-                raise ValueError(f"bed.{name}: a table must be {n} x {n} (bed.pixels = {n})")
+                hint = (" or a bed.pattern, which makes one of that size" if name == "pixel_mask"
+                        else " or one number for every pixel")
+                raise ValueError(f"bed.{name}: a table must be {n} x {n} (bed.pixels = {n}); "
+                                 f"with a new bed.pixels give a new table{hint}")
         return self
 
 
@@ -373,8 +376,16 @@ class Numerics(_Section):
                 f"{self.max_droplets}; raise numerics.max_droplets{memory} or release fewer"
             )
         if self.release_steps < self.release_interval:
+            if self.release_steps == 0:
+                raise ValueError(f"numerics.duration: {self.duration:g} s is shorter than one "
+                                 f"step of numerics.dt = {self.dt:g} s, so no droplet is "
+                                 "released")
+            digits = str(self.release_interval)
+            shown = digits if len(digits) <= 20 else f"about 1e{len(digits) - 1}"
             raise ValueError(
-                "numerics.duration: must be at least dt * release_interval (one droplet)"
+                f"numerics.release_interval: {shown} steps of numerics.dt = {self.dt:g} s "
+                f"outlast numerics.duration = {self.duration:g} s, so no droplet is released; "
+                f"give at most {self.release_steps}, or a longer duration"
             )
         settling = self.settling
         steps = (self.duration + settling) / self.dt
@@ -1076,6 +1087,10 @@ def load_scenario(name_or_path: str | Path,
     if not isinstance(name_or_path, str | os.PathLike):
         raise InputError(f"scenario: give a preset name or a TOML path, got {name_or_path!r}")
     data, _ = read_toml(name_or_path)
+    if isinstance(data.get("parameters"), dict):
+        raise InputError(f"scenario: '{name_or_path}' is a design file (it has [parameters]), "
+                         "not a scenario: give it to robotprint optimize (in Python, "
+                         "load_design)")
     scenario = scenario_from_dict(data)
     return scenario.with_overrides(overrides) if overrides else scenario
 

@@ -469,6 +469,11 @@ def load_design(name_or_path: str | Path, overrides: list[str] | None = None) ->
         Broken file, unknown parameter, inverted or empty bounds, bad settings.
     """
     data, _ = read_toml(name_or_path, kind="design")
+    if "parameters" not in data and set(data) & set(Scenario.model_fields) - {
+            "name", "description"}:
+        raise InputError(f"design: '{name_or_path}' is a scenario file, not a design: a design "
+                         "names its [parameters] and the scenario they vary (scenario = "
+                         "'my_printer.toml'); robotprint show part2 shows one")
     spec = _validate(data)
     base = Path(name_or_path).parent if Path(name_or_path).suffix == ".toml" else Path(".")
     scenario_ref = spec.scenario
