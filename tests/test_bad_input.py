@@ -59,6 +59,7 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "broken.toml").write_text("[arm]\nrates = [1, 2\n")
     (tmp_path / "folder.toml").mkdir()
     (tmp_path / "unknown.toml").write_text("[arm]\ncolour = 'red'\n")
+    (tmp_path / "a5.toml").write_text("arm = 5\n")
     # each kind of file given where the other belongs
     (tmp_path / "a-design.toml").write_text(read_toml("part2", kind="design")[1])
     (tmp_path / "a-scenario.toml").write_text("name = 'mine'\n[arm]\nrates = [1.0, 2.0, 3.0]\n")
@@ -255,9 +256,15 @@ CASES = [
     (["show", "part2", "--set", "numerics.duration=1"], "a design preset is shown as its file"),
     (["show", "nosuch"], "'nosuch' is neither a file nor a preset (scenario presets: "),
     (["show", "deep.toml"], "'deep.toml' nests its arrays or tables too deeply for the TOML"),
-    (["show", "deep-string.toml"], "droplet.radius: must be a number, not a string (got '[[["),
+    (["show", "deep-string.toml"], "droplet.radius: must be a number, not a string; as TOML it "
+     "does not parse (check its brackets, commas and quotes) (got '[[["),
     (["show", "assignment", "--set", "droplet.radius=" + "[" * 2000],
-     "droplet.radius: must be a number, not a string (got '[[["),
+     "droplet.radius: must be a number, not a string; as TOML it does not parse"),
+    (SIM + ["--set", "arm.rates=[1, 2, 3"], "arm.rates: must be a list, not a string; as TOML "
+     "it does not parse (check its brackets, commas and quotes) (got '[1, 2, 3')"),
+    (SIM + ["--set", "bed.pixel_charge=[[1e-6, 2e-6]"], "bed.pixel_charge: must be a number, "
+     "not a string; as TOML it does not parse"),
+    (["show", "a5.toml"], "arm: must be a table of keys (a [section] in TOML) (got 5)"),
     (["show", "nosuch"], "; design presets: assignment-full, "),
     # ---- optimize -------------------------------------------------------------------------
     (OPT + ["--seed", "-1"], "--seed"),

@@ -891,6 +891,8 @@ _PHRASES = {
     "string_type": "must be a string",
     "tuple_type": "must be a list",
     "list_type": "must be a list",
+    "model_type": "must be a table of keys (a [section] in TOML)",
+    "dict_type": "must be a table of keys",
     "too_short": "has too few entries",
     "too_long": "has too many entries",
     "missing": "is required",
@@ -925,6 +927,11 @@ def describe_validation_error(exc: ValidationError, model: type[BaseModel] | Non
         msg = phrase.format(**{k: _number(v) for k, v in (err.get("ctx") or {}).items()})
         if kind in ("float_type", "int_type") and isinstance(given, bool):
             msg += ", not true/false"
+        elif isinstance(given, str) and given.lstrip()[:1] in ("[", "{") \
+                and _toml_value(given) is _NOT_TOML:
+            # --set reads a value that is not TOML as a string: a list or table mistyped
+            msg += (", not a string; as TOML it does not parse (check its brackets, commas "
+                    "and quotes)")
         elif kind in ("float_type", "int_type") and isinstance(given, str):
             msg += ", not a string" + (" (write it without quotes)" if _reads_as_number(
                 given, integer=kind == "int_type") else "")
