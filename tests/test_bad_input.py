@@ -60,6 +60,8 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "folder.toml").mkdir()
     (tmp_path / "unknown.toml").write_text("[arm]\ncolour = 'red'\n")
     (tmp_path / "a5.toml").write_text("arm = 5\n")
+    (tmp_path / "dz.toml").write_text('[parameters]\n"arm.ratez[0]" = [1.0, 2.0]\n')
+    (tmp_path / "utf16.toml").write_bytes("name = 'x'\n".encode("utf-16"))
     # each kind of file given where the other belongs
     (tmp_path / "a-design.toml").write_text(read_toml("part2", kind="design")[1])
     (tmp_path / "a-scenario.toml").write_text("name = 'mine'\n[arm]\nrates = [1.0, 2.0, 3.0]\n")
@@ -265,6 +267,15 @@ CASES = [
     (SIM + ["--set", "bed.pixel_charge=[[1e-6, 2e-6]"], "bed.pixel_charge: must be a number, "
      "not a string; as TOML it does not parse"),
     (["show", "a5.toml"], "arm: must be a table of keys (a [section] in TOML) (got 5)"),
+    (["show", "utf16.toml"], "scenario: 'utf16.toml' is UTF-16 text; TOML is UTF-8 (save it as "
+     "UTF-8)"),
+    (["target", "assignment", "--out", ".mat"], "--out: '.mat' has no name before its suffix; "
+     "give one such as 'target.mat'"),
+    (OPT + ["--mating-range", "0.5", "--generations", "2"], "--mating-range: must be a number "
+     "(got '--generations')"),
+    (OPT + ["--population", "1.5"], "--population: must be a whole number (got '1.5')"),
+    (["optimize", "dz.toml", "--target", "target.npz", "--out", "o"], "design: "
+     "parameters.arm.ratez[0]: unknown key 'ratez'; did you mean rates?"),
     (["show", "nosuch"], "; design presets: assignment-full, "),
     # ---- optimize -------------------------------------------------------------------------
     (OPT + ["--seed", "-1"], "--seed"),

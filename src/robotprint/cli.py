@@ -779,12 +779,35 @@ def show(
         _fail(str(exc))
 
 
+def _unreadable(option: str, integer: bool) -> str | None:
+    """The first value given to ``option`` on the command line that is not a number (an
+    integer if ``integer``): the next two words (an option may take two) or its
+    ``=value``; None if none is found."""
+    args = sys.argv[1:]
+    for i, arg in enumerate(args):
+        if arg == option or arg.startswith(option + "="):
+            values = [arg.split("=", 1)[1]] if "=" in arg else args[i + 1:i + 3]
+            for value in values:
+                try:
+                    int(value) if integer else float(value)
+                except ValueError:
+                    return value
+    return None
+
+
 def _usage_line(exc: Any) -> str:
     """One line for a command-line usage error (a wrong option, a missing value)."""
     text = " ".join(exc.format_message().split())
     match = re.match(r"Invalid value for '([^']+)': (.*)", text)
     if match:
-        text = f"{match.group(1).split('/')[0]}: {match.group(2)}"
+        option, why = match.group(1).split("/")[0], match.group(2)
+        kind = re.search(r"unable to parse string as an? (number|integer)", why)
+        if kind:  # typer's words, and without the value: say which token it was
+            integer = kind.group(1) == "integer"
+            given = _unreadable(option, integer)
+            why = ("must be a whole number" if integer else "must be a number") + (
+                f" (got '{given}')" if given is not None else "")
+        text = f"{option}: {why}"
     match = re.match(r"Missing option '([^']+)'", text)
     if match:
         text = f"{match.group(1).split('/')[0]}: is required"

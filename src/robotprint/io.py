@@ -326,6 +326,9 @@ def read_target_meta(path: str | Path) -> dict[str, Any]:
 def check_target_path(path: str | Path) -> None:
     """Refuse a target output path that cannot be written (before anything runs)."""
     path = Path(path)
+    if path.name.lower() in (".mat", ".npz", ".csv"):  # Path reads '.mat' as a name alone
+        raise InputError(f"--out: '{path}' has no name before its suffix; give one such as "
+                         f"'{path.with_name('target' + path.name)}'")
     if path.suffix.lower() not in (".mat", ".npz", ".csv"):
         raise InputError(f"--out: '{path}' must end in .mat, .npz or .csv")
     if path.is_dir():

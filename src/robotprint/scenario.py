@@ -844,6 +844,8 @@ def _read_text_file(path: Path, kind: str) -> str:
     if len(raw) > MAX_TOML_BYTES:
         raise InputError(f"{kind}: '{path}' is larger than {MAX_TOML_BYTES // 2**20} MiB; "
                          "a TOML file is text")
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):  # the byte-order marks of UTF-16
+        raise InputError(f"{kind}: '{path}' is UTF-16 text; TOML is UTF-8 (save it as UTF-8)")
     if b"\x00" in raw:
         raise InputError(f"{kind}: '{path}' is a binary file, not TOML text")
     try:

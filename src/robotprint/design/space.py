@@ -507,9 +507,11 @@ def load_design(name_or_path: str | Path, overrides: list[str] | None = None) ->
             try:
                 scenario.with_overrides({name: value})
             except InputError as exc:
-                raise InputError(f"parameters.{name}: {exc}") from None
+                said = str(exc).removeprefix("scenario: ")  # most often it names the field
+                raise InputError(f"design: parameters.{said}" if said.startswith(f"{name}")
+                                 else f"design: parameters.{name}: {said}") from None
         if spec.objective.model == "freefall" and not name.startswith(KINEMATIC_PREFIXES):
-            raise InputError(f"parameters.{name}: the freefall objective depends only on "
+            raise InputError(f"design: parameters.{name}: the freefall objective depends only on "
                              "arm.* and extrusion.velocity[i]")
     return Design(spec=spec, scenario=scenario, space=space).checked()
 
@@ -577,12 +579,12 @@ def _check_real_field(name: str, resolved: dict[str, Any]) -> None:
         return  # an optional field left out, or no such field: the override check says
     if isinstance(value, bool | int):
         kind = "a true/false field" if isinstance(value, bool) else "an integer field"
-        raise InputError(f"parameters.{name}: {kind} cannot be a free parameter (the "
+        raise InputError(f"design: parameters.{name}: {kind} cannot be a free parameter (the "
                          "optimizers vary real numbers); fix its value in the scenario or "
                          "in the design's set = [...] list")
     if isinstance(value, list):
-        raise InputError(f"parameters.{name}: a free parameter is one number; name one "
+        raise InputError(f"design: parameters.{name}: a free parameter is one number; name one "
                          f"element, such as {name}[0]")
     if not isinstance(value, float):
-        raise InputError(f"parameters.{name}: only a real-valued field can be a free "
+        raise InputError(f"design: parameters.{name}: only a real-valued field can be a free "
                          f"parameter (this one holds {type(value).__name__} values)")
