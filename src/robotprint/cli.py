@@ -35,7 +35,13 @@ import typer
 from robotprint import __version__, atomic
 from robotprint.errors import DrawingError, InputError
 from robotprint.outdir import OutputFolder, command_line
-from robotprint.scenario import check_memory, design_names, load_scenario, preset_names
+from robotprint.scenario import (
+    MAX_SAMPLES,
+    check_memory,
+    design_names,
+    load_scenario,
+    preset_names,
+)
 
 app = typer.Typer(
     add_completion=False,
@@ -699,13 +705,13 @@ def tolerance(
     out: Annotated[Path, typer.Option("--out", metavar="FOLDER", help="folder for the results")],
     overrides: SetOption = None,
     samples: Annotated[int, typer.Option(
-        metavar="N", help="perturbed prints per setting")] = 40,
+        metavar="N", help=f"perturbed prints per setting, 2 to {MAX_SAMPLES}")] = 40,
     angle_noise: Annotated[float, typer.Option(
-        metavar="RAD", help="initial angle error, std, rad")] = 0.01,
+        metavar="RAD", help="initial angle error, std, rad, in [0, 1]")] = 0.01,
     rate_noise: Annotated[float, typer.Option(
-        metavar="FRACTION", help="relative rate error, std")] = 0.02,
+        metavar="FRACTION", help="relative rate error, std, in [0, 1]")] = 0.02,
     extrusion_noise: Annotated[float, typer.Option(
-        metavar="FRACTION", help="relative extrusion velocity error, std")] = 0.05,
+        metavar="FRACTION", help="relative extrusion velocity error, std, in [0, 1]")] = 0.05,
     seed: Annotated[int, typer.Option(metavar="N", help="random seed")] = 0,
     force: ForceOption = False,
 ) -> None:

@@ -421,6 +421,9 @@ class Numerics(_Section):
         return int(round((self.duration + self.settling) / self.dt))
 
 
+#: Most perturbed prints per setting of the tolerance study (``robotprint tolerance``).
+MAX_SAMPLES = 100_000
+
 #: Most steps a run may count, T + settling over dt: 2^53, beyond which a float64 step
 #: count skips whole steps.
 MAX_TOTAL_STEPS = float(2**53)

@@ -23,7 +23,7 @@ from robotprint.errors import InputError
 from robotprint.forward import integrate_droplets
 from robotprint.integrate.status import FAILED, LANDED
 from robotprint.physics.kinematics import release_states
-from robotprint.scenario import check_memory
+from robotprint.scenario import MAX_SAMPLES, check_memory
 
 SETTINGS = ("with", "without")
 
@@ -76,10 +76,6 @@ class ToleranceStudy:
                 "failed_droplets": self.failed[s],
             }
         return out
-
-
-#: Most perturbed prints per setting.
-MAX_SAMPLES = 100_000
 
 
 def check_arguments(scenario: Any, samples: int, angle_noise: float, rate_noise: float,
