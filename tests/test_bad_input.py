@@ -648,6 +648,26 @@ def test_a_figure_matplotlib_cannot_draw_ends_in_one_line_and_keeps_the_results(
     assert json.loads((workdir / "o" / "manifest.json").read_text())["status"] == "failed"
 
 
+@pytest.mark.parametrize("setting, words", [
+    ("numerics.domain_radius=1e-6", "left the domain): widen numerics.domain_radius (m, about "
+     "the origin)"),
+    ("numerics.settling_time=0.002", "not landed in time): give them longer to fall "
+     "(numerics.settling_time)"),
+])
+def test_a_run_in_which_no_droplet_lands_says_what_to_change(workdir, monkeypatch, capsys,
+                                                             setting, words):
+    """Valid settings under which every droplet ends otherwise than landed: the run writes
+    its results (exit 0) and one warning line gives the outcomes and the field to change."""
+    import robotprint as rp
+
+    code, _, err = run_cli(["simulate", "assignment", "--out", "o", "--set",
+                            "numerics.duration=0.03", "--set", setting, "--no-compare",
+                            "--no-figures"], monkeypatch, capsys)
+    count = rp.Result.load(workdir / "o").count
+    assert code == 0 and err.splitlines() == [
+        f"robotprint: warning: no droplet landed ({count} {words}"], err
+
+
 def test_droplets_that_could_not_be_integrated_are_named_in_a_warning(workdir, monkeypatch,
                                                                       capsys):
     """24 steps are too few for some of dopri5's flights: those droplets fail, the others

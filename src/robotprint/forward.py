@@ -27,7 +27,7 @@ from robotprint.integrate import (
     settings_for,
 )
 from robotprint.integrate.many import ManyOutcome, many_body, run_many
-from robotprint.integrate.status import FAILED, LANDED
+from robotprint.integrate.status import FAILED, LANDED, NAMES, REMEDIES
 from robotprint.physics.coulomb import charge_scale, field_at_many, pixel_array
 from robotprint.physics.kinematics import release_spacing, release_states
 from robotprint.physics.materials import DropletProperties
@@ -58,6 +58,19 @@ def droplet_spacing(scenario: Scenario) -> float:
     consecutive releases (:func:`robotprint.physics.kinematics.release_spacing`)."""
     times, initial = initial_states(scenario)
     return release_spacing(times, initial, np.asarray(scenario.fields.gravity, dtype=float))
+
+
+def no_landing_warning(result: Result) -> str:
+    """One line when a run released droplets of which none landed ('' otherwise): the
+    outcomes, and for the most common what to change (a run whose droplets all failed
+    is refused at the command line instead)."""
+    status = result.status
+    if status.size == 0 or (status == LANDED).any():
+        return ""
+    codes, counts = np.unique(status, return_counts=True)
+    outcomes = ", ".join(f"{n} {NAMES[int(c)]}" for c, n in zip(codes, counts, strict=True))
+    common = int(codes[np.argmax(counts)])
+    return f"no droplet landed ({outcomes}): {REMEDIES[common]}"
 
 
 def crowding_warning(result: Result) -> str:

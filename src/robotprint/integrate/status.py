@@ -19,3 +19,12 @@ NAMES = {
     FAILED: "integration failed",
     RELEASED_BELOW_BED: "released below the bed",
 }
+
+#: What to change when every droplet ends with the code, for the messages.
+REMEDIES = {
+    NOT_LANDED: "give them longer to fall (numerics.settling_time)",
+    LEFT_DOMAIN: "widen numerics.domain_radius (m, about the origin)",
+    FAILED: FAILED_CAUSES,
+    RELEASED_BELOW_BED: "raise the dispenser: arm.base, arm.link_lengths or "
+                        "arm.initial_angles put it at y <= 0",
+}
