@@ -668,6 +668,49 @@ def test_a_run_in_which_no_droplet_lands_says_what_to_change(workdir, monkeypatc
         f"robotprint: warning: no droplet landed ({count} {words}"], err
 
 
+def test_the_stability_limits_of_the_fixed_step_schemes_on_the_real_axis():
+    """|R(-x)| <= 1 up to x = 2 for explicit Euler (R = 1 + z) and Heun's method
+    (R = 1 + z + z^2/2), and up to 2.7852935634 for classical RK4 (R = 1 + z + ... +
+    z^4/24; its real root of |R| = 1), to the 1e-3 of the scan."""
+    from robotprint.forward import real_stability_limit
+    from robotprint.integrate.schemes import get_scheme
+
+    for name, expected in (("seed", 2.0), ("rk4", 2.7852935634)):
+        tableau = get_scheme(name).tableau
+        assert abs(real_stability_limit(tableau.a, tableau.b) - expected) <= 1e-3, name
+    heun = real_stability_limit(np.array([[0.0, 0.0], [1.0, 0.0]]), np.array([0.5, 0.5]))
+    assert abs(heun - 2.0) <= 1e-3
+
+
+@pytest.mark.parametrize("settings, words", [
+    # R = 1e-7 m: tau = 2 rho R^2 / (9 mu) = 4.01e-7 s, against dt = 1e-3 s
+    (["droplet.radius=1e-7"], "numerics.dt = 0.001 s is 2.49e+03 times the droplets' drag "
+     "relaxation time m/(6 pi mu R) = 4.01e-07 s, beyond the seed scheme's stable 2: its "
+     "steps amplify the velocity rather than relax it, so the flights are not physical; give "
+     "numerics.dt <= 8.02e-07 s or numerics.scheme = dopri5"),
+    # the seed's own particle charge pulls the droplets to the bed in two or three steps
+    (["material.charge_density=[0.0, 1e3]"], "landed droplets landed within 10 steps of "
+     "numerics.dt = 0.001 s, too few for the seed scheme to follow their speeds, heating and "
+     "landing points; lower numerics.dt or give numerics.scheme = dopri5"),
+])
+def test_a_fixed_step_too_long_for_the_flights_is_named_in_a_warning(workdir, monkeypatch,
+                                                                       capsys, settings,
+                                                                       words):
+    """The printed Euler scheme at a step its drag makes unstable (tiny droplets: a review
+    found them 'left the domain' at -1e22 K), or at flights of two or three steps (landing
+    temperatures of 8600 K where dopri5 gives 548 K): the run still writes, and warns."""
+    sets = [arg for setting in settings for arg in ("--set", setting)]
+    code, _, err = run_cli(["simulate", "assignment", "--out", "o", "--scheme", "seed",
+                            *SMALL, *sets, "--no-compare", "--no-figures"], monkeypatch, capsys)
+    lines = err.splitlines()
+    assert code == 0 and any(words in line for line in lines), err
+    assert all(line.startswith("robotprint: warning: ") for line in lines)
+    assert not any("no droplet landed" in line for line in lines)  # the cause is named
+    code, _, err = run_cli(["simulate", "assignment", "--out", "fine", "--scheme", "seed",
+                            *SMALL, "--no-compare", "--no-figures"], monkeypatch, capsys)
+    assert code == 0 and err == ""
+
+
 def test_droplets_that_could_not_be_integrated_are_named_in_a_warning(workdir, monkeypatch,
                                                                       capsys):
     """24 steps are too few for some of dopri5's flights: those droplets fail, the others

@@ -255,7 +255,12 @@ def simulate(
     the mean flight time and the spread: the RMS distance of the landed droplets from
     their mean landing point, m.
     """
-    from robotprint.forward import crowding_warning, no_landing_warning
+    from robotprint.forward import (
+        crowding_warning,
+        no_landing_warning,
+        short_flight_warning,
+        unstable_step_warning,
+    )
     from robotprint.runs import ANIMATIONS, EXPORTS, recording_interval, write_simulation
 
     try:
@@ -293,7 +298,10 @@ def simulate(
                 typer.echo(f"structure: {d['deposits']} deposits in {d['layers']} layers, "
                            f"top {1e3 * d['max_height']:.3f} mm, {d['touching_pairs']} "
                            f"touching pairs, charge {d['mean_charge']:.3g} C each (mean)")
-        for line in (no_landing_warning(results[0]), crowding_warning(results[0])):
+        unstable = unstable_step_warning(sc)  # then no landing says nothing more of use
+        for line in (unstable, short_flight_warning(results[0]),
+                     "" if unstable else no_landing_warning(results[0]),
+                     crowding_warning(results[0])):
             if line:
                 _warn(line)
         failed = results[0].summary()["outcomes"].get("integration failed", 0)

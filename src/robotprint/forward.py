@@ -60,6 +60,64 @@ def droplet_spacing(scenario: Scenario) -> float:
     return release_spacing(times, initial, np.asarray(scenario.fields.gravity, dtype=float))
 
 
+#: Fewest steps of a fixed-step scheme that a landed droplet's flight should take.
+FEWEST_FLIGHT_STEPS = 10
+
+
+def real_stability_limit(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest s such that the explicit Runge-Kutta tableau (``a`` (s, s), ``b`` (s,))
+    damps y' = -y / tau at every step dt <= s tau: |R(-x)| <= 1 for 0 < x <= s, with
+    R(z) = 1 + z b^T (I - z A)^-1 1 (2 for Euler, 2.785 for classical RK4)."""
+    coefficients, v = [1.0], np.ones(b.size)  # explicit: R(z) = 1 + sum_k b A^(k-1) 1 z^k
+    for _ in range(b.size):
+        coefficients.append(float(b @ v))
+        v = a @ v
+    x = np.linspace(1e-3, 20.0, 20_000)
+    growth = np.abs(np.polynomial.polynomial.polyval(-x, coefficients))
+    unstable = np.flatnonzero(growth > 1.0 + 1e-12)
+    return float(x[unstable[0] - 1]) if unstable.size else float(x[-1])
+
+
+def unstable_step_warning(scenario: Scenario) -> str:
+    """One line when a fixed-step scheme's step is too long to be stable against the drag
+    ('' otherwise, and for an adaptive scheme): the drag relaxes a droplet's velocity
+    over at most tau = m / (6 pi mu R) (Stokes' law; Chow's coefficient and the
+    misprint's are larger at every Re >= 1), and explicit steps longer than the scheme's
+    limit s tau (:func:`real_stability_limit`) amplify it instead."""
+    scheme = get_scheme(scenario.numerics.scheme)
+    if scheme.adaptive or scenario.physics.choices().get("drag") not in (
+            "chow", "chow-seed-typo", "stokes"):
+        return ""
+    props = droplet_properties(scenario)
+    tau = props.mass / (6.0 * np.pi * scenario.air.viscosity * props.radius)
+    limit = real_stability_limit(scheme.tableau.a, scheme.tableau.b)
+    dt = scenario.numerics.dt
+    if not dt > limit * tau:
+        return ""
+    return (f"numerics.dt = {dt:g} s is {dt / tau:.3g} times the droplets' drag relaxation "
+            f"time m/(6 pi mu R) = {tau:.3g} s, beyond the {scheme.name} scheme's stable "
+            f"{limit:.3g}: its steps amplify the velocity rather than relax it, so the "
+            f"flights are not physical; give numerics.dt <= {limit * tau:.3g} s or "
+            "numerics.scheme = dopri5")
+
+
+def short_flight_warning(result: Result) -> str:
+    """One line when landed droplets of a fixed-step scheme's run flew fewer than
+    :data:`FEWEST_FLIGHT_STEPS` steps ('' otherwise, and for an adaptive scheme): too few
+    to follow their speeds, drag heating and landing points."""
+    sc = result.scenario
+    if get_scheme(sc.numerics.scheme).adaptive:
+        return ""
+    short = result.landed & (result.steps < FEWEST_FLIGHT_STEPS)
+    if not short.any():
+        return ""
+    return (f"{np.count_nonzero(short)} of the {np.count_nonzero(result.landed)} landed "
+            f"droplets landed within {FEWEST_FLIGHT_STEPS} steps of numerics.dt = "
+            f"{sc.numerics.dt:g} s, too few for the {sc.numerics.scheme} scheme to follow "
+            "their speeds, heating and landing points; lower numerics.dt or give "
+            "numerics.scheme = dopri5")
+
+
 def no_landing_warning(result: Result) -> str:
     """One line when a run released droplets of which none landed ('' otherwise): the
     outcomes, and for the most common what to change (a run whose droplets all failed

@@ -18,7 +18,7 @@ import numpy as np
 from robotprint import atomic, io, plots
 from robotprint.animate import animate
 from robotprint.errors import InputError
-from robotprint.forward import simulate
+from robotprint.forward import simulate, unstable_step_warning
 from robotprint.integrate.status import FAILED, FAILED_CAUSES
 from robotprint.progress import Progress
 from robotprint.results import Result
@@ -93,7 +93,9 @@ def write_simulation(
     results = [simulate(scenario, field=field, record_interval=record, threads=threads)]
     first = results[0].status
     if first.size and np.all(first == FAILED):  # before the comparison run: no use for it
-        raise InputError(f"scenario: no droplet could be integrated ({FAILED_CAUSES}); "
+        unstable = unstable_step_warning(scenario)
+        why = f"; {unstable}" if unstable else ""
+        raise InputError(f"scenario: no droplet could be integrated ({FAILED_CAUSES}){why}; "
                          "nothing was written")
     if compare and field and scenario.physics.electric != "off":
         results.append(simulate(scenario, field=False, record_interval=record,
