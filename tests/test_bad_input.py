@@ -62,6 +62,7 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "a5.toml").write_text("arm = 5\n")
     (tmp_path / "dz.toml").write_text('[parameters]\n"arm.ratez[0]" = [1.0, 2.0]\n')
     (tmp_path / "utf16.toml").write_bytes("name = 'x'\n".encode("utf-16"))
+    (tmp_path / "utf32.toml").write_bytes("name = 'x'\n".encode("utf-32"))
     # each kind of file given where the other belongs
     (tmp_path / "a-design.toml").write_text(read_toml("part2", kind="design")[1])
     (tmp_path / "a-scenario.toml").write_text("name = 'mine'\n[arm]\nrates = [1.0, 2.0, 3.0]\n")
@@ -269,6 +270,8 @@ CASES = [
     (["show", "a5.toml"], "arm: must be a table of keys (a [section] in TOML) (got 5)"),
     (["show", "utf16.toml"], "scenario: 'utf16.toml' is UTF-16 text; TOML is UTF-8 (save it as "
      "UTF-8)"),
+    (["show", "utf32.toml"], "scenario: 'utf32.toml' is UTF-32 text"),
+    (OPT + ["--tol", "1", "--tol", "x"], "--tol: must be a number (got 'x')"),
     (["target", "assignment", "--out", ".mat"], "--out: '.mat' has no name before its suffix; "
      "give one such as 'target.mat'"),
     (OPT + ["--mating-range", "0.5", "--generations", "2"], "--mating-range: must be a number "
@@ -646,6 +649,13 @@ def test_a_figure_matplotlib_cannot_draw_ends_in_one_line_and_keeps_the_results(
     assert "Matplotlib" in lines[0] and "the results written before it are in 'o'" in lines[0]
     assert rp.Result.load(workdir / "o").scenario.bed.size == 1e308
     assert json.loads((workdir / "o" / "manifest.json").read_text())["status"] == "failed"
+    code, _, err = run_cli(SIM + ["--set", "bed.size=1e308", "--no-compare", "--no-figures",
+                                  "--animate", "gif", "--frames", "2", "--out", "anim"],
+                           monkeypatch, capsys)
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1, err  # the animation draws its frames itself
+    assert lines[0].startswith("robotprint: error: cannot draw 'print.gif'"), lines[0]
+    assert not (workdir / "anim" / "print.gif").exists()
 
 
 @pytest.mark.parametrize("setting, words", [
@@ -682,31 +692,35 @@ def test_the_stability_limits_of_the_fixed_step_schemes_on_the_real_axis():
     assert abs(heun - 2.0) <= 1e-3
 
 
-@pytest.mark.parametrize("settings, words", [
+@pytest.mark.parametrize("scheme, settings, words", [
     # R = 1e-7 m: tau = 2 rho R^2 / (9 mu) = 4.01e-7 s, against dt = 1e-3 s
-    (["droplet.radius=1e-7"], "numerics.dt = 0.001 s is 2.49e+03 times the droplets' drag "
-     "relaxation time m/(6 pi mu R) = 4.01e-07 s, beyond the seed scheme's stable 2: its "
+    ("seed", ["droplet.radius=1e-7"], "numerics.dt = 0.001 s is 2.49e+03 times the droplets' "
+     "drag relaxation time m/(6 pi mu R) = 4.01e-07 s, beyond the seed scheme's stable 2: its "
      "steps amplify the velocity rather than relax it, so the flights are not physical; give "
-     "numerics.dt <= 8.02e-07 s or numerics.scheme = dopri5"),
+     "numerics.dt well below 8.02e-07 s (faster flights relax faster still) or "
+     "numerics.scheme = dopri5"),
     # the seed's own particle charge pulls the droplets to the bed in two or three steps
-    (["material.charge_density=[0.0, 1e3]"], "landed droplets landed within 10 steps of "
-     "numerics.dt = 0.001 s, too few for the seed scheme to follow their speeds, heating and "
-     "landing points; lower numerics.dt or give numerics.scheme = dopri5"),
+    ("seed", ["material.charge_density=[0.0, 1e3]"], "landed droplets landed within 10 steps "
+     "of numerics.dt = 0.001 s, too few for the seed scheme to follow their speeds, heating "
+     "and landing points; lower numerics.dt or give numerics.scheme = dopri5"),
+    # R = 3 um: dt = 2.77 tau, inside rk4's 2.785 at Stokes' rate, but Chow's drag at the
+    # flight's Re relaxes faster: the steps diverge, which the temperatures show
+    ("rk4", ["droplet.radius=3e-6", "physics.electric=off"], "of the 30 droplets end at "
+     "temperatures at or below 0 K (down to "),
 ])
-def test_a_fixed_step_too_long_for_the_flights_is_named_in_a_warning(workdir, monkeypatch,
-                                                                       capsys, settings,
-                                                                       words):
-    """The printed Euler scheme at a step its drag makes unstable (tiny droplets: a review
-    found them 'left the domain' at -1e22 K), or at flights of two or three steps (landing
-    temperatures of 8600 K where dopri5 gives 548 K): the run still writes, and warns."""
+def test_a_fixed_step_too_long_for_the_flights_is_named_in_a_warning(
+        workdir, monkeypatch, capsys, scheme, settings, words):
+    """A fixed step its drag makes unstable (tiny droplets: a review found them 'left the
+    domain' at -1e22 K), or flights of two or three steps (landing temperatures of 8600 K
+    where dopri5 gives 548 K): the run still writes, and warns."""
     sets = [arg for setting in settings for arg in ("--set", setting)]
-    code, _, err = run_cli(["simulate", "assignment", "--out", "o", "--scheme", "seed",
+    code, _, err = run_cli(["simulate", "assignment", "--out", "o", "--scheme", scheme,
                             *SMALL, *sets, "--no-compare", "--no-figures"], monkeypatch, capsys)
     lines = err.splitlines()
     assert code == 0 and any(words in line for line in lines), err
     assert all(line.startswith("robotprint: warning: ") for line in lines)
     assert not any("no droplet landed" in line for line in lines)  # the cause is named
-    code, _, err = run_cli(["simulate", "assignment", "--out", "fine", "--scheme", "seed",
+    code, _, err = run_cli(["simulate", "assignment", "--out", "fine", "--scheme", scheme,
                             *SMALL, "--no-compare", "--no-figures"], monkeypatch, capsys)
     assert code == 0 and err == ""
 

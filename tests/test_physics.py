@@ -288,7 +288,6 @@ def test_a_series_of_frames_follows_the_cooling_on_the_bed_as_its_closed_form(sm
     assert len(along) == times.size and result.landed.all()
     for t, (present, theta) in zip(times, along, strict=True):
         on_bed = result.landing_time <= t
-        assert on_bed.sum() > 0 or t < result.landing_time.min()
         exact = 300.0 + (result.landing_temperature - 300.0) * np.exp(
             -4.153846153846154 * (t - result.landing_time))
         np.testing.assert_allclose(theta[on_bed], exact[on_bed], rtol=0, atol=1e-7)
@@ -299,6 +298,8 @@ def test_a_series_of_frames_follows_the_cooling_on_the_bed_as_its_closed_form(sm
         np.testing.assert_array_equal(theta[flying], result.temperatures_at(t)[1][flying])
     with pytest.raises(rp.InputError, match="times: must not decrease"):
         result.temperatures_along([0.2, 0.1])
+    with pytest.raises(rp.InputError, match="times: must be finite"):
+        result.temperatures_along([0.1, np.nan])
 
 
 def test_on_the_bed_the_drop_loses_heat_through_its_exposed_area(assignment):

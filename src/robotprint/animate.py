@@ -17,7 +17,7 @@ from matplotlib.ticker import MaxNLocator
 
 from robotprint import atomic
 from robotprint.physics.kinematics import arm_joints
-from robotprint.plots import draw_bed, new_figure
+from robotprint.plots import draw_bed, drawing, new_figure
 from robotprint.progress import Progress
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -68,7 +68,7 @@ def animate(results: list[Result], path: str | Path, frames: int = 90, fps: int 
                        pad=0.1)
     bar.set_label("droplet temperature [K]", fontsize=8)
     suffix = path.suffix.lower()
-    with atomic.atomic_path(path) as tmp:
+    with drawing(path.name), atomic.atomic_path(path) as tmp:
         kwargs = {"fps": fps} if suffix == ".mp4" else {"duration": 1.0 / fps, "loop": 0}
         writer = imageio.get_writer(tmp, format="FFMPEG" if suffix == ".mp4" else "GIF",
                                     **kwargs)

@@ -257,6 +257,7 @@ def simulate(
     """
     from robotprint.forward import (
         crowding_warning,
+        diverged_warning,
         no_landing_warning,
         short_flight_warning,
         unstable_step_warning,
@@ -298,9 +299,10 @@ def simulate(
                 typer.echo(f"structure: {d['deposits']} deposits in {d['layers']} layers, "
                            f"top {1e3 * d['max_height']:.3f} mm, {d['touching_pairs']} "
                            f"touching pairs, charge {d['mean_charge']:.3g} C each (mean)")
-        unstable = unstable_step_warning(sc)  # then no landing says nothing more of use
-        for line in (unstable, short_flight_warning(results[0]),
-                     "" if unstable else no_landing_warning(results[0]),
+        # a step too long, or a flight that diverged, is the cause where none lands
+        unstable, diverged = unstable_step_warning(sc), diverged_warning(results[0])
+        for line in (unstable, diverged, short_flight_warning(results[0]),
+                     "" if unstable or diverged else no_landing_warning(results[0]),
                      crowding_warning(results[0])):
             if line:
                 _warn(line)
@@ -793,19 +795,19 @@ def show(
         _fail(str(exc))
 
 
-def _unreadable(option: str, integer: bool) -> str | None:
-    """The first value given to ``option`` on the command line that is not a number (an
-    integer if ``integer``): the next two words (an option may take two) or its
-    ``=value``; None if none is found."""
+def _unreadable(names: list[str], count: int, integer: bool) -> str | None:
+    """The first value given on the command line to the option of ``names`` (its long and
+    short forms), which takes ``count`` values, that is not a number (an integer if
+    ``integer``); None if none is found."""
     args = sys.argv[1:]
     for i, arg in enumerate(args):
-        if arg == option or arg.startswith(option + "="):
-            values = [arg.split("=", 1)[1]] if "=" in arg else args[i + 1:i + 3]
-            for value in values:
+        name, equals, value = arg.partition("=")
+        if name in names:
+            for word in [value] if equals else args[i + 1:i + 1 + count]:
                 try:
-                    int(value) if integer else float(value)
+                    int(word) if integer else float(word)
                 except ValueError:
-                    return value
+                    return word
     return None
 
 
@@ -818,7 +820,9 @@ def _usage_line(exc: Any) -> str:
         kind = re.search(r"unable to parse string as an? (number|integer)", why)
         if kind:  # typer's words, and without the value: say which token it was
             integer = kind.group(1) == "integer"
-            given = _unreadable(option, integer)
+            param = getattr(exc, "param", None)
+            names = list(getattr(param, "opts", None) or [option])
+            given = _unreadable(names, max(1, getattr(param, "nargs", 1) or 1), integer)
             why = ("must be a whole number" if integer else "must be a number") + (
                 f" (got '{given}')" if given is not None else "")
         text = f"{option}: {why}"

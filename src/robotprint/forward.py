@@ -67,7 +67,9 @@ FEWEST_FLIGHT_STEPS = 10
 def real_stability_limit(a: np.ndarray, b: np.ndarray) -> float:
     """Largest s such that the explicit Runge-Kutta tableau (``a`` (s, s), ``b`` (s,))
     damps y' = -y / tau at every step dt <= s tau: |R(-x)| <= 1 for 0 < x <= s, with
-    R(z) = 1 + z b^T (I - z A)^-1 1 (2 for Euler, 2.785 for classical RK4)."""
+    R(z) = 1 + z b^T (I - z A)^-1 1 (2 for Euler, 2.785 for classical RK4), scanned at
+    steps of 1e-3 up to 20 (a limit beyond is given as 20; one unstable from the start
+    as 0)."""
     coefficients, v = [1.0], np.ones(b.size)  # explicit: R(z) = 1 + sum_k b A^(k-1) 1 z^k
     for _ in range(b.size):
         coefficients.append(float(b @ v))
@@ -75,18 +77,25 @@ def real_stability_limit(a: np.ndarray, b: np.ndarray) -> float:
     x = np.linspace(1e-3, 20.0, 20_000)
     growth = np.abs(np.polynomial.polynomial.polyval(-x, coefficients))
     unstable = np.flatnonzero(growth > 1.0 + 1e-12)
-    return float(x[unstable[0] - 1]) if unstable.size else float(x[-1])
+    if not unstable.size:
+        return float(x[-1])  # stable over the whole scan: 20 at least
+    return float(x[unstable[0] - 1]) if unstable[0] else 0.0
 
 
 def unstable_step_warning(scenario: Scenario) -> str:
-    """One line when a fixed-step scheme's step is too long to be stable against the drag
-    ('' otherwise, and for an adaptive scheme): the drag relaxes a droplet's velocity
-    over at most tau = m / (6 pi mu R) (Stokes' law; Chow's coefficient and the
-    misprint's are larger at every Re >= 1), and explicit steps longer than the scheme's
-    limit s tau (:func:`real_stability_limit`) amplify it instead."""
+    """One line when a fixed-step scheme's step is certainly too long to be stable against
+    the drag ('' otherwise, and for an adaptive scheme or another drag law).
+
+    The velocity's drag relaxation rate is k (1 + n), n = d ln k / d ln |u|, at the
+    droplet's Reynolds number: k = 6 pi mu R / m (n = 0) in Stokes' law and in Chow's
+    below Re = 1, more at every Re >= 1 (1.354 k_Stokes Re^0.354 up to Re = 400, 2 k from
+    there). So a step longer than the scheme's limit s (:func:`real_stability_limit`)
+    times tau = m / (6 pi mu R) amplifies the velocity wherever the droplet flies; a
+    shorter one may still, at higher Re. (The misprint's coefficient, Re/24 below Re = 1,
+    is not bounded so.)
+    """
     scheme = get_scheme(scenario.numerics.scheme)
-    if scheme.adaptive or scenario.physics.choices().get("drag") not in (
-            "chow", "chow-seed-typo", "stokes"):
+    if scheme.adaptive or scenario.physics.choices().get("drag") not in ("chow", "stokes"):
         return ""
     props = droplet_properties(scenario)
     tau = props.mass / (6.0 * np.pi * scenario.air.viscosity * props.radius)
@@ -97,8 +106,24 @@ def unstable_step_warning(scenario: Scenario) -> str:
     return (f"numerics.dt = {dt:g} s is {dt / tau:.3g} times the droplets' drag relaxation "
             f"time m/(6 pi mu R) = {tau:.3g} s, beyond the {scheme.name} scheme's stable "
             f"{limit:.3g}: its steps amplify the velocity rather than relax it, so the "
-            f"flights are not physical; give numerics.dt <= {limit * tau:.3g} s or "
-            "numerics.scheme = dopri5")
+            f"flights are not physical; give numerics.dt well below {limit * tau:.3g} s "
+            "(faster flights relax faster still) or numerics.scheme = dopri5")
+
+
+def diverged_warning(result: Result) -> str:
+    """One line when droplets end at temperatures at or below 0 K or not finite ('' if
+    none): their integration diverged, as a fixed step too long for the drag makes it,
+    whatever outcome their last state was given."""
+    temperatures = np.column_stack([result.landing_temperature, result.final_temperature])
+    bad = ~(np.isfinite(temperatures) & (temperatures > 0.0)).all(axis=1)
+    if not bad.any():
+        return ""
+    sc = result.scenario
+    advice = ("lower numerics.dt or give numerics.scheme = dopri5"
+              if not get_scheme(sc.numerics.scheme).adaptive else "lower numerics.tolerance")
+    return (f"{np.count_nonzero(bad)} of the {bad.size} droplets end at temperatures at or "
+            f"below 0 K (down to {np.nanmin(temperatures[bad]):.3g} K): their integration "
+            f"diverged, whatever their outcome says; {advice}")
 
 
 def short_flight_warning(result: Result) -> str:
@@ -127,8 +152,8 @@ def no_landing_warning(result: Result) -> str:
         return ""
     codes, counts = np.unique(status, return_counts=True)
     outcomes = ", ".join(f"{n} {NAMES[int(c)]}" for c, n in zip(codes, counts, strict=True))
-    common = int(codes[np.argmax(counts)])
-    return f"no droplet landed ({outcomes}): {REMEDIES[common]}"
+    remedy = REMEDIES.get(int(codes[np.argmax(counts)]))
+    return f"no droplet landed ({outcomes})" + (f": {remedy}" if remedy else "")
 
 
 def crowding_warning(result: Result) -> str:

@@ -8,6 +8,8 @@ Top-down views put x across and z up; every colour bar says what its colours mea
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -246,6 +248,19 @@ TEMPERATURE_HEADER = ["", "min landing [K]", "median landing [K]", "mean landing
                       "max landing [K]", "mean at the end of the run [K]"]
 
 
+@contextmanager
+def drawing(name: str) -> Iterator[None]:
+    """Turn Matplotlib's failure to draw (its ticks or layout overflow, as for coordinates
+    near the largest float) into a :class:`DrawingError` naming the figure's file."""
+    try:
+        # Matplotlib's own overflow warnings would precede the one line of the error
+        with np.errstate(over="ignore", invalid="ignore"):
+            yield
+    except (ValueError, ArithmeticError) as exc:
+        raise DrawingError(f"cannot draw '{name}' (Matplotlib: {type(exc).__name__}: "
+                           f"{exc}), perhaps for coordinates too large to plot") from exc
+
+
 def save(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     """Save a figure atomically (the format follows the suffix).
 
@@ -255,16 +270,11 @@ def save(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
         If Matplotlib cannot draw it (its ticks or layout overflow); nothing is written.
     """
     path = Path(path)
-    try:
-        # Matplotlib's own overflow warnings would precede the one line of the error
-        with np.errstate(over="ignore", invalid="ignore"):
-            if fig.get_layout_engine() is not None:
-                fig.canvas.draw()  # a first pass: constrained layout settles over two draws
-            with atomic.atomic_path(path) as tmp:
-                fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
-    except (ValueError, ArithmeticError) as exc:
-        raise DrawingError(f"cannot draw '{path.name}' (Matplotlib: {type(exc).__name__}: "
-                           f"{exc}), perhaps for coordinates too large to plot") from exc
+    with drawing(path.name):
+        if fig.get_layout_engine() is not None:
+            fig.canvas.draw()  # a first pass: constrained layout settles over two draws
+        with atomic.atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".") or "png")
     return path
 
 

@@ -171,6 +171,8 @@ class Result:
             If ``times`` decrease.
         """
         times = np.asarray(times, dtype=float).ravel()
+        if not np.isfinite(times).all():
+            raise InputError("times: must be finite numbers, s")
         if times.size > 1 and not np.all(np.diff(times) >= 0):
             raise InputError("times: must not decrease (give them sorted)")
         if self.model is None:

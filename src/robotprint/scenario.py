@@ -847,8 +847,11 @@ def _read_text_file(path: Path, kind: str) -> str:
     if len(raw) > MAX_TOML_BYTES:
         raise InputError(f"{kind}: '{path}' is larger than {MAX_TOML_BYTES // 2**20} MiB; "
                          "a TOML file is text")
-    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):  # the byte-order marks of UTF-16
-        raise InputError(f"{kind}: '{path}' is UTF-16 text; TOML is UTF-8 (save it as UTF-8)")
+    for mark, encoding in ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"),
+                           (b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16")):
+        if raw.startswith(mark):  # a byte-order mark: text, in another encoding
+            raise InputError(f"{kind}: '{path}' is {encoding} text; TOML is UTF-8 (save it "
+                             "as UTF-8)")
     if b"\x00" in raw:
         raise InputError(f"{kind}: '{path}' is a binary file, not TOML text")
     try:

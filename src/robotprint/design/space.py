@@ -469,8 +469,8 @@ def load_design(name_or_path: str | Path, overrides: list[str] | None = None) ->
         Broken file, unknown parameter, inverted or empty bounds, bad settings.
     """
     data, _ = read_toml(name_or_path, kind="design")
-    if "parameters" not in data and set(data) & set(Scenario.model_fields) - {
-            "name", "description"}:
+    if "parameters" not in data and "scenario" not in data and set(data) & set(
+            Scenario.model_fields) - {"name", "description"}:
         raise InputError(f"design: '{name_or_path}' is a scenario file, not a design: a design "
                          "names its [parameters] and the scenario they vary (scenario = "
                          "'my_printer.toml'); robotprint show part2 shows one")

@@ -20,11 +20,11 @@ NAMES = {
     RELEASED_BELOW_BED: "released below the bed",
 }
 
-#: What to change when every droplet ends with the code, for the messages.
+#: What to change when no droplet lands and most end with the code, for the messages
+#: (a failed one's causes are FAILED_CAUSES, which their own warning gives).
 REMEDIES = {
     NOT_LANDED: "give them longer to fall (numerics.settling_time)",
     LEFT_DOMAIN: "widen numerics.domain_radius (m, about the origin)",
-    FAILED: FAILED_CAUSES,
     RELEASED_BELOW_BED: "raise the dispenser: arm.base, arm.link_lengths or "
                         "arm.initial_angles put it at y <= 0",
 }
