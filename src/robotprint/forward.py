@@ -97,8 +97,9 @@ def unstable_step_warning(scenario: Scenario) -> str:
     scheme = get_scheme(scenario.numerics.scheme)
     if scheme.adaptive or scenario.physics.choices().get("drag") not in ("chow", "stokes"):
         return ""
-    props = droplet_properties(scenario)
-    tau = props.mass / (6.0 * np.pi * scenario.air.viscosity * props.radius)
+    from robotprint.physics.drag import pack_stokes
+
+    tau = 1.0 / pack_stokes(scenario, droplet_properties(scenario))[3]  # the Stokes rate's
     limit = real_stability_limit(scheme.tableau.a, scheme.tableau.b)
     dt = scenario.numerics.dt
     if not dt > limit * tau:
