@@ -168,7 +168,7 @@ class Result:
         Raises
         ------
         InputError
-            If ``times`` decrease.
+            If ``times`` are not finite or decrease.
         """
         times = np.asarray(times, dtype=float).ravel()
         if not np.isfinite(times).all():

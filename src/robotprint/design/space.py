@@ -508,7 +508,7 @@ def load_design(name_or_path: str | Path, overrides: list[str] | None = None) ->
                 scenario.with_overrides({name: value})
             except InputError as exc:
                 said = str(exc).removeprefix("scenario: ")  # most often it names the field
-                raise InputError(f"design: parameters.{said}" if said.startswith(f"{name}")
+                raise InputError(f"design: parameters.{said}" if said.startswith(name)
                                  else f"design: parameters.{name}: {said}") from None
         if spec.objective.model == "freefall" and not name.startswith(KINEMATIC_PREFIXES):
             raise InputError(f"design: parameters.{name}: the freefall objective depends only on "
