@@ -12,7 +12,16 @@ from typing import Any
 
 
 class RobotprintError(Exception):
-    """Base class of every error robotprint raises on purpose."""
+    """Base class of every error robotprint raises on purpose.
+
+    Parameters
+    ----------
+    message : str
+        What went wrong, kept as one line (runs of white space become one space).
+    """
+
+    def __init__(self, message: str) -> None:
+        super().__init__(" ".join(str(message).split()))
 
 
 class InputError(RobotprintError, ValueError):
@@ -23,9 +32,6 @@ class InputError(RobotprintError, ValueError):
     message : str
         One line: the field or file, what was given, what is allowed.
     """
-
-    def __init__(self, message: str) -> None:
-        super().__init__(" ".join(str(message).split()))
 
 
 class DrawingError(RobotprintError):
@@ -38,9 +44,6 @@ class DrawingError(RobotprintError):
     message : str
         One line: the figure's file and Matplotlib's reason.
     """
-
-    def __init__(self, message: str) -> None:
-        super().__init__(" ".join(str(message).split()))
 
 
 def check_whole_number(name: str, value: Any, minimum: int, optional: bool = False) -> None:

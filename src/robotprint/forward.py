@@ -27,13 +27,13 @@ from robotprint.integrate import (
     settings_for,
 )
 from robotprint.integrate.many import ManyOutcome, many_body, run_many
-from robotprint.integrate.status import FAILED, LANDED, NAMES, REMEDIES
+from robotprint.integrate.status import FAILED, LANDED, REMEDIES
 from robotprint.physics.coulomb import charge_scale, field_at_many, pixel_array
 from robotprint.physics.kinematics import release_spacing, release_states
 from robotprint.physics.materials import DropletProperties
 from robotprint.physics.materials import droplet_properties as properties_of
 from robotprint.physics.model import Model, pack
-from robotprint.results import Result
+from robotprint.results import Result, outcomes_text
 from robotprint.scenario import Scenario, load_scenario
 
 
@@ -152,8 +152,8 @@ def no_landing_warning(result: Result) -> str:
     if status.size == 0 or (status == LANDED).any():
         return ""
     codes, counts = np.unique(status, return_counts=True)
-    outcomes = ", ".join(f"{n} {NAMES[int(c)]}" for c, n in zip(codes, counts, strict=True))
     remedy = REMEDIES.get(int(codes[np.argmax(counts)]))
+    outcomes = outcomes_text(result.summary()["outcomes"])
     return f"no droplet landed ({outcomes})" + (f": {remedy}" if remedy else "")
 
 
