@@ -274,6 +274,24 @@ def test_conduction_into_the_bed_has_the_rate_k_a_over_d_m_c(assignment):
                                atol=1e-7)
 
 
+def test_a_long_stay_on_the_bed_ends_at_the_balances_equilibrium(assignment):
+    """Conduction alone ends at the bed's 300 K; radiation alone at the air's 325 K, where
+    theta^4 - a^4 = 0 (its relaxation rate 4 c a^3 is about 5e-3 1/s, so 5e4 s is 245
+    e-folds), to within 1e-8 K: a step's increment h 4 c a^3 (theta - a) is below half the
+    spacing of floats at 325 K (2.8e-14 K) from ulp / (2 h 4 c a^3), about 3e-9 K at
+    h = 2 ms, so the stepping stands still there. Days on the bed: 5e8 RK4 steps of 2 ms
+    at 1e6 s, which finish because a drop whose step leaves its temperature unchanged
+    stops stepping."""
+    conduction = only(assignment, conduction="on")
+    got = bed_temperatures(pack(conduction), np.array([400.0, 1500.0, 290.0]),
+                           np.array([2e5, 5e5, 1e6]), np.zeros((3, 3)))
+    np.testing.assert_allclose(got, 300.0, rtol=0, atol=1e-9)
+    radiation = only(assignment, radiation="on")
+    got = bed_temperatures(pack(radiation), np.array([1200.0, 400.0]), np.array([5e4, 1e5]),
+                           np.zeros((2, 3)))
+    np.testing.assert_allclose(got, 325.0, rtol=0, atol=1e-8)
+
+
 def test_a_series_of_frames_follows_the_cooling_on_the_bed_as_its_closed_form(small):
     """Result.temperatures_along (the frames of an animation or a VTK series) follows each
     landed droplet from frame to frame, not from its landing each time: with conduction

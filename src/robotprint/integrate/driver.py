@@ -665,7 +665,10 @@ def bed_temperatures(theta, elapsed, steps, position, group, model, tab, out):
     """Temperature of landed droplets after ``elapsed`` (n,) s on the bed, K.
 
     Every droplet takes ``steps`` equal steps of the tableau on ``bed_rates``, all of them
-    together.
+    together, but a droplet whose step leaves its temperature unchanged, to the bit, is
+    done: the heat balance does not depend on time, so each further step would repeat
+    that one. A droplet near the bed's temperature gets there within seconds, so a long
+    settling time costs no more than a short one, with the same bits.
 
     Parameters
     ----------
@@ -688,14 +691,23 @@ def bed_temperatures(theta, elapsed, steps, position, group, model, tab, out):
     tmp = np.empty((count, 1))
     for r in range(count):  # loops, not slices: a slice copy compiles a shape check
         now[r, 0] = theta[r]
+    moving = count
     for _ in range(steps):
-        bed_rates(count, todo, now, position, group, codes, table, offsets, k, ZERO)
+        if moving == 0:
+            break
+        bed_rates(moving, todo, now, position, group, codes, table, offsets, k, ZERO)
         for s in range(1, b.shape[0]):
-            stage_inputs(count, todo, now, k, a, s, h, tmp)
-            bed_rates(count, todo, tmp, position, group, codes, table, offsets, k, s)
-        combine(count, todo, now, k, b, h, tmp)
-        for r in range(count):
-            now[r, 0] = tmp[r, 0]
+            stage_inputs(moving, todo, now, k, a, s, h, tmp)
+            bed_rates(moving, todo, tmp, position, group, codes, table, offsets, k, s)
+        combine(moving, todo, now, k, b, h, tmp)
+        kept = 0
+        for c in range(moving):
+            r = todo[c]
+            if tmp[r, 0] != now[r, 0]:
+                now[r, 0] = tmp[r, 0]
+                todo[kept] = r
+                kept += 1
+        moving = kept
     for r in range(count):
         out[r] = now[r, 0]
 
