@@ -56,6 +56,34 @@ def test_compiled_costs_equal_the_numpy_closed_form(course_target):
     assert problem.evaluations == 16
 
 
+def test_compiled_costs_with_gravity_that_is_not_vertical():
+    """The compiled Pi with g = (0.7, -9.81, -0.4) m/s^2 against the closed form written
+    here from the release states: t solves y0 + vy t + gy t^2 / 2 = 0 (the later root),
+    x = x0 + vx t + gx t^2 / 2 and likewise z; the tests above all have g along -y."""
+    from dataclasses import replace
+
+    from robotprint.physics.kinematics import dispenser_state
+
+    design = load_design("part2")
+    g = np.array([0.7, -9.81, -0.4])
+    tilted = replace(design, scenario=design.scenario.with_overrides({"fields.gravity": g}))
+    target = freefall_landing(design.scenario)  # any points on the bed
+    rng = np.random.default_rng(1)
+    designs = design.space.lower + design.space.width * rng.random((6, 4))
+    got = FreefallProblem(tilted, target).evaluate(designs)
+    times = tilted.scenario.release_times()
+    for x, pi in zip(designs, got, strict=True):
+        case = tilted.space.apply(tilted.scenario, x)
+        p0, v0 = dispenser_state(case.arm, times)
+        v0 = v0 + np.asarray(case.extrusion.velocity)
+        t = (v0[:, 1] + np.sqrt(v0[:, 1] ** 2 - 2 * g[1] * p0[:, 1])) / -g[1]
+        landing = p0 + v0 * t[:, None] + 0.5 * g * t[:, None] ** 2
+        landing[:, 1] = 0.0
+        miss = np.linalg.norm(landing - target, axis=1).sum()
+        assert pi == pytest.approx(miss / np.linalg.norm(target, axis=1).sum(),
+                                   rel=1e-11)
+
+
 def test_cost_is_the_courses_measure_and_refuses_what_it_cannot_score():
     """Pi by hand: targets 1 m and 2 m from the origin, the first missed by 1 m, gives
     1 / 3; a population of two designs gives one Pi each. Inputs Pi cannot be computed
