@@ -471,6 +471,29 @@ def test_a_killed_run_resumes_to_the_same_best(tmp_path):
         np.testing.assert_array_equal(a[column], b[column])
 
 
+def test_a_finished_run_resumed_ends_with_the_same_files(tmp_path):
+    """Resuming after the last generation refines the same strings: the checkpoint keeps
+    which costs are exact (it did not, and such a resume, after 40 generations whose
+    parents had nearly merged, ranked 2 distinct designs in top.csv instead of 10 and
+    wrote another best.json)."""
+    from robotprint.io import save_target
+
+    design = load_design("part2")
+    case = design.space.apply(design.scenario, np.array([14.0, 16.0, 7.0, -3.0]))
+    save_target(freefall_landing(case), tmp_path / "target.npz")
+    command = [sys.executable, "-m", "robotprint", "optimize", "part2", "--target",
+               str(tmp_path / "target.npz"), "--generations", "40", "--tol", "0", "--seed",
+               "3", "--out", str(tmp_path / "run")]
+    first = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    files = {name: (tmp_path / "run" / name).read_text() for name in ("best.json", "top.csv")}
+    assert len(files["top.csv"].splitlines()) > 3
+    again = subprocess.run([*command, "--resume"], capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    for name, text in files.items():
+        assert (tmp_path / "run" / name).read_text() == text, name
+
+
 def test_a_finished_run_resumed_with_more_generations_goes_on_as_one_run(tmp_path):
     """The stopping rule is not part of a run's identity: 6 generations, then resumed
     to 10, end exactly as one run of 10."""

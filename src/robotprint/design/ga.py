@@ -55,7 +55,7 @@ class GAState:
     history: dict[str, list[float]] = field(default_factory=dict)
     best_of_generation: list[list[float]] = field(default_factory=list)
     #: (S,) whether each cost is exact (False: a string dropped early, its cost a lower
-    #: bound); None where not known (a state read from a checkpoint)
+    #: bound); None where not known (a checkpoint written before it was kept)
     exact: np.ndarray | None = None
 
     def to_json(self, digest: str) -> str:
@@ -69,6 +69,7 @@ class GAState:
             "rng_state": self.rng_state, "evaluations": self.evaluations,
             "history": _json_safe(self.history),
             "best_of_generation": _json_safe(self.best_of_generation),
+            "exact": None if self.exact is None else [bool(e) for e in self.exact],
         }, allow_nan=False)
 
     @classmethod
@@ -174,9 +175,15 @@ class GAState:
             np.random.default_rng(0).bit_generator.state = rng_state
         except (TypeError, ValueError, KeyError) as exc:
             raise ValueError(f"rng_state is not a PCG64 state ({exc})") from None
+        exact = data.get("exact")  # absent from checkpoints written before it was kept
+        if exact is not None:
+            if not (isinstance(exact, list) and len(exact) == population.shape[0]
+                    and all(isinstance(e, bool) for e in exact)):
+                raise ValueError("exact must be a list of true or false, one per string")
+            exact = np.array(exact, dtype=bool)
         return cls(generation=generation, population=population, costs=costs, lower=lower,
                    upper=upper, rng_state=rng_state, evaluations=evaluations,
-                   history=history, best_of_generation=best)
+                   history=history, best_of_generation=best, exact=exact)
 
 
 def _is_int(value: Any) -> bool:
@@ -240,8 +247,9 @@ class GAResult:
     """The outcome of a GA run: the final ranked population and the history.
 
     ``exact`` (S,) marks the costs that are exact; the others are the lower bounds of
-    strings dropped early (``ga.prune``), which cannot rank among the parents. Where a
-    run was resumed after its last generation, only the parents' are known exact.
+    strings dropped early (``ga.prune``), which cannot rank among the parents. The
+    checkpoint keeps it, so a run resumed after its last generation ends as it would
+    have; from a checkpoint written before it was kept, only the parents' are known exact.
     """
 
     population: np.ndarray
@@ -330,7 +338,8 @@ def run_ga(
             on_generation(state)
     history = {k: np.asarray(v) for k, v in state.history.items()}
     exact = state.exact
-    if exact is None:  # resumed after its last generation: the parents' are exact
+    if exact is None:  # an older checkpoint resumed after its last generation: the
+        # parents' costs are exact
         exact = np.arange(size) < parents
     return GAResult(state.population, state.costs, history, state.evaluations,
                     state.generation, np.asarray(state.best_of_generation), exact)
