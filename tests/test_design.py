@@ -572,6 +572,42 @@ def test_a_target_of_another_size_than_the_printers_is_named_in_a_warning():
         f"Pi = {result.cost:.3g}", "Pi = 0.6")
 
 
+def test_a_best_design_whose_heat_cannot_be_followed_is_named_in_a_warning(tmp_path):
+    """The search leaves temperatures out; a best design whose droplets, charged by 0.047
+    C pixels, fly at tens of km/s and heat by drag beyond following lands in the search
+    but fails in simulate, and is named; the worked example's own design is not."""
+    from robotprint.design.optimize import heat_warning
+    from robotprint.integrate.status import FAILED, LANDED
+
+    path = tmp_path / "hot.toml"
+    path.write_text("""
+name = "hot"
+scenario = "example"
+set = ["numerics.release_interval = 200"]
+[objective]
+model = "full"
+[parameters]
+"arm.rates[0]" = [5.0, 30.0]
+"arm.rates[1]" = [0.5, 3.0]
+"arm.rates[2]" = [5.0, 30.0]
+"extrusion.velocity[1]" = [-3.5, -0.5]
+"bed.pixel_charge" = [-1e-1, 1e-1]
+""")
+    design = load_design(path)
+    target = rp.simulate(design.scenario).landing_position
+    problem = FullModelProblem(design, target)
+    hot = np.array([16.38377675, 0.7969408738, 15.13974698, -2.005465224, -0.04704006735])
+    searched = problem.outcome(hot).status
+    heated = rp.simulate(design.space.apply(design.scenario, hot)).status
+    assert (searched == LANDED).all() and (heated == FAILED).all()
+    assert heat_warning(problem, hot, searched).startswith(
+        "50 of the best design's 50 droplets cannot be integrated with the heat model on")
+    own = np.array([design.scenario.arm.rates[0], design.scenario.arm.rates[1],
+                    design.scenario.arm.rates[2], design.scenario.extrusion.velocity[1],
+                    design.scenario.bed.pixel_charge])
+    assert heat_warning(problem, own, problem.outcome(own).status) == ""
+
+
 def test_a_target_written_with_z_up_is_named_in_a_warning():
     """Landing points lie on the bed, y = 0 with y up. The course's target with y and z
     swapped (the droplets' heights set to their z) cannot be matched, and says so; the

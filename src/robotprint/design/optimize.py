@@ -418,9 +418,11 @@ def design_warnings(design: Design, best: dict[str, float],
 def best_print_warnings(problem: Any, best: np.ndarray, target: np.ndarray,
                         cost: float) -> list[str]:
     """The warnings on the best design's (d,) print (:func:`scale_warning`,
-    :func:`unlanded_warning`) for a target (N, 3) m and the design's Pi ``cost``.
+    :func:`unlanded_warning`, :func:`heat_warning`) for a target (N, 3) m and the
+    design's Pi ``cost``.
 
-    The full model runs the design forward once for both; the closed form only where
+    The full model runs the design forward once for the first two, as the search did,
+    and once with its heat model for the third; the closed form only where
     :func:`scale_warning` needs its landing points.
     """
     full = isinstance(problem, FullModelProblem)
@@ -429,8 +431,30 @@ def best_print_warnings(problem: Any, best: np.ndarray, target: np.ndarray,
     run = problem.outcome(best) if full else None
     landing = run.final[:, :3] if full else problem.landing(best)
     lines = [scale_warning(landing, target, cost),
-             unlanded_warning(run.status) if full else ""]
+             unlanded_warning(run.status) if full else "",
+             heat_warning(problem, best, run.status) if full else ""]
     return [line for line in lines if line]
+
+
+def heat_warning(problem: FullModelProblem, best: np.ndarray, status: np.ndarray) -> str:
+    """One line when droplets of the best design (d,) that the search integrated, (N,)
+    ``status`` codes, cannot be integrated with the scenario's heat model on ('' else).
+
+    The search leaves temperatures out, since they do not move the droplets, so a
+    droplet whose temperature cannot be followed (drag heating at tens of km/s, a landing
+    too hot to cool on the bed) scores as landed, where ``simulate`` fails it.
+    """
+    from robotprint.forward import simulate  # forward imports the design package
+
+    case = problem.space.apply(problem.design.scenario, np.asarray(best, dtype=float))
+    heated = simulate(case, threads=problem.threads).status
+    lost = int(np.count_nonzero((np.asarray(status) == LANDED) & (heated == FAILED)))
+    if lost == 0:
+        return ""
+    return (f"{lost} of the best design's {heated.size} droplets cannot be integrated with "
+            "the heat model on, which the search leaves out (temperatures do not move the "
+            "droplets): simulate fails them, their temperatures beyond following (drag "
+            "heating, physics.drag_heating, or a landing too hot to cool on the bed)")
 
 
 def scale_warning(landing: np.ndarray, target: np.ndarray, cost: float) -> str:
