@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
 import re
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -206,3 +211,52 @@ def test_threads_work_in_a_forked_child():
             child.terminate()
     assert child.exitcode == 0
     np.testing.assert_array_equal(there, here)
+
+
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (Linux: /proc/*/stat)."""
+    from pathlib import Path
+
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_process_workers_end_when_the_main_process_is_killed(tmp_path):
+    """A worker holds both ends of the pool's task queue, so after a SIGKILL of the main
+    process its workers waited for ever (three processes of about 180 MB each were found
+    alive 10 minutes on); now each ends with the main process."""
+    from robotprint.freefall import freefall_landing
+    from robotprint.io import save_target
+
+    design = load_design("part2")
+    save_target(freefall_landing(design.scenario), tmp_path / "target.npz")
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "robotprint", "optimize", "part2", "--target",
+         str(tmp_path / "target.npz"), "--generations", "100000", "--tol", "0",
+         "--no-refine", "--executor", "processes", "--workers", "2", "--out", str(out)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None and not (
+            out / "checkpoint.json").exists():
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    assert proc.poll() is None and len(workers) >= 2, "the run ended before it could be killed"
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 30
+    while time.time() < deadline and any(os.path.exists(f"/proc/{w}") for w in workers):
+        time.sleep(0.1)
+    alive = [w for w in workers if os.path.exists(f"/proc/{w}")]
+    for w in alive:
+        os.kill(w, signal.SIGKILL)
+    assert not alive, f"{len(alive)} of {len(workers)} worker processes outlived the run"

@@ -185,10 +185,26 @@ class SerialExecutor(Executor):
 
 def _ignore_interrupts() -> None:
     """In a pool worker: leave Ctrl-C (SIGINT to the terminal's process group) to the
-    main process, which ends the workers itself (no traceback from each worker)."""
+    main process, which ends the workers itself (no traceback from each worker), and
+    end with the main process however it ends.
+
+    A worker holds both ends of the pool's task queue, so a main process killed outright
+    (SIGKILL, the out-of-memory killer) left its workers waiting on the queue for ever,
+    keeping the terminal's pipes open; a thread here waits on the main process instead.
+    """
+    import multiprocessing
+    import multiprocessing.connection
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = multiprocessing.parent_process()
+    if parent is not None:
+        def end_with_parent() -> None:
+            multiprocessing.connection.wait([parent.sentinel])
+            os._exit(1)
+
+        threading.Thread(target=end_with_parent, daemon=True,
+                         name="robotprint-parent-watch").start()
 
 
 class ProcessExecutor(Executor):
