@@ -829,6 +829,48 @@ def test_best_json_is_valid_json_when_no_design_can_be_scored(tmp_path, optimize
     assert not np.isfinite(result.cost)
 
 
+#: A child that runs the command line with Ctrl-C arriving as the optimizer starts (the
+#: interrupt ends the process with os._exit, so it cannot be caught in this one).
+_CTRL_C_AT_START = """
+import os, signal, sys, time
+import robotprint.design.optimize
+from robotprint import cli
+
+def interrupted(*args, **kwargs):
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(60)
+
+robotprint.design.optimize.optimize = interrupted
+sys.argv = ["robotprint", *sys.argv[1:]]
+cli.main()
+"""
+
+
+@pytest.mark.parametrize("optimizer", ["ga", "cma"])
+def test_a_run_interrupted_before_its_first_checkpoint_names_the_command_to_rerun(
+        workdir, monkeypatch, capsys, optimizer):
+    """Ctrl-C before a first generation (or under an optimizer that keeps no checkpoint)
+    left a folder where both next steps were refused: --resume (no checkpoint) and a
+    plain rerun (an earlier run's manifest). The line now gives the command that runs
+    again, with --force, and --resume there says to use it."""
+    import shlex
+    import subprocess
+
+    args = ["optimize", "part2", "--target", "target.npz", "--out", "o", "--generations",
+            "2", "--optimizer", optimizer]
+    child = subprocess.run([sys.executable, "-c", _CTRL_C_AT_START, *args], cwd=workdir,
+                           capture_output=True, text=True, timeout=300)
+    assert child.returncode == 130, child.stderr
+    line = child.stderr.strip().splitlines()[-1]
+    again = shlex.split(line.split("run it again: ")[1])
+    assert again[0] == "robotprint" and again[1:] == [*args, "--force"], line
+    if optimizer == "ga":
+        code, _, err = run_cli([*args, "--resume"], monkeypatch, capsys)
+        assert code == 2 and "run with --force instead to start afresh" in err, err
+    code, _, err = run_cli(again[1:], monkeypatch, capsys)
+    assert code == 0, err
+
+
 def test_interrupt_during_validation_says_so(monkeypatch, capsys):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt

@@ -815,7 +815,8 @@ def test_python_keeps_a_held_folder_out_and_checks_a_resume_first(tmp_path, cour
     assert (taken / "manifest.json").read_text() == manifest
     empty = tmp_path / "empty"
     empty.mkdir()
-    with pytest.raises(rp.InputError, match="does not exist; run without resume=True"):
+    with pytest.raises(rp.InputError, match="does not exist, so resume=True has nothing to "
+                                            "continue; run without it to start afresh"):
         rp.optimize("part2", course_npz, out=empty, resume=True, **short)
     assert list(empty.iterdir()) == []
 

@@ -22,6 +22,7 @@ import logging
 import multiprocessing
 import os
 import re
+import shlex
 import signal
 import sys
 import threading
@@ -511,12 +512,16 @@ def optimize(
                    scheduler=dask_scheduler, target_meta=meta)
 
     def interrupted() -> str:
+        words = [w for w in shlex.split(command_line()) if w not in ("--resume", "--force")]
+        afresh = shlex.join([*words, "--force"])  # the folder now holds this run's manifest
         if optimizer not in RESUMABLE:
-            return f"optimize ({optimizer}) stopped; it keeps no checkpoint, run it again"
+            return (f"optimize ({optimizer}) stopped; it keeps no checkpoint, run it again: "
+                    f"{afresh}")
         held = _checkpoint_contents(checkpoint, loaded, optimizer)
         if held is None:
             what = "generation" if optimizer == "ga" else "stage or start"
-            return f"optimize stopped before its first {what} ended; nothing to resume"
+            return (f"optimize stopped before its first {what} ended; nothing to resume, "
+                    f"run it again: {afresh}")
         command = command_line()
         if "--resume" not in command.split():
             command += " --resume"

@@ -35,7 +35,7 @@ import numpy as np
 from robotprint import atomic
 from robotprint.design.problem import Problem
 from robotprint.errors import InputError
-from robotprint.outdir import CLI, Words
+from robotprint.outdir import CLI, MANIFEST, Words
 
 HISTORY_COLUMNS = ("generation", "best", "mean_parents", "mean_population", "evaluations",
                    "pruned", "wall_time")
@@ -232,8 +232,11 @@ def checkpoint_text(path: Path, words: Words = CLI) -> str:
     try:
         return path.read_bytes().decode("utf-8")
     except FileNotFoundError:
-        raise InputError(f"checkpoint: '{path}' does not exist; run without "
-                         f"{words.given('resume')} to start afresh") from None
+        folder = path.parent
+        again = (f"with {words.given('force')} instead" if (folder / MANIFEST).is_file()
+                 else "without it")
+        raise InputError(f"checkpoint: '{path}' does not exist, so {words.given('resume')} "
+                         f"has nothing to continue; run {again} to start afresh") from None
     except OSError as exc:
         raise InputError(f"checkpoint: cannot read '{path}': {exc.strerror or exc}") from None
     except UnicodeDecodeError:
