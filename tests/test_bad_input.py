@@ -289,6 +289,12 @@ CASES = [
     (OPT + ["--population", "1"], "ga.population"),
     (OPT + ["--parents", "4"], "--children"),
     (OPT + ["--children", "3"], "ga.children"),
+    # the GA's breeding flags where no GA runs, which ignored them
+    (OPT + ["--optimizer", "cma", "--children", "2"], "--children: sets how the GA breeds, "
+     "and --optimizer cma runs no GA; drop it, or use --optimizer ga"),
+    (OPT + ["--optimizer", "de", "--mating-range", "0", "1"], "--mating-range: sets how"),
+    (OPT + ["--optimizer", "hybrid", "--parents", "4"], "--optimizer hybrid with "
+     "hybrid.first = 'cma' runs no GA"),
     (OPT + ["--mating-range", "-inf", "inf"], "ga.mating_range"),
     (OPT + ["--mating-range", "1", "0"], "ga.mating_range"),
     (OPT + ["--mating-range", "0", "5"], "ga.mating_range"),
@@ -389,6 +395,14 @@ def test_broken_input_exits_2_with_one_line_and_writes_nothing(workdir, monkeypa
     assert lines[0].startswith("robotprint: error: ") and words in lines[0], lines[0]
     assert "Traceback" not in err and out == ""
     assert _snapshot(workdir) == before
+
+
+def test_too_few_parents_is_not_told_to_give_children(workdir, monkeypatch, capsys):
+    """--parents 1 is refused for itself (P >= 2), without the hint for a design's
+    ga.children that P cannot hold, which asked for "an even number at most 1"."""
+    code, _, err = run_cli(OPT + ["--population", "2", "--parents", "1"], monkeypatch, capsys)
+    assert code == 2 and "ga.parents: must be at least 2 (got 1)" in err
+    assert "--children" not in err, err
 
 
 DESIGN_CASES = [

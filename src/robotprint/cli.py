@@ -471,8 +471,11 @@ def optimize(
         if workers is not None and not 1 <= workers <= MAX_WORKERS:
             raise InputError(f"--workers: must be a whole number in [1, {MAX_WORKERS}] "
                              f"(got {workers})")
-        loaded = _ga_settings(load_design(design, overrides or []), population, parents,
-                              children, mating_range, generations, tol, refine)
+        loaded = load_design(design, overrides or [])
+        _check_ga_only(optimizer, loaded, parents=parents, children=children,
+                       mating_range=mating_range)
+        loaded = _ga_settings(loaded, population, parents, children, mating_range,
+                              generations, tol, refine)
         if optimizer == "cma":  # here to name the option; the others' checks come first
             check_cma_dimensions(loaded, optimizer, "--optimizer")
         points = load_target(target, loaded.scenario.release_times().size)
@@ -644,11 +647,24 @@ def _ga_settings(loaded: Any, population: int | None, parents: int | None,
         return loaded.with_settings(ga=settings, refine={"enabled": refine})
     except InputError as exc:
         ga = loaded.spec.ga
-        if parents is not None and children is None and ga.children is not None:
+        if (parents is not None and children is None and ga.children is not None
+                and "ga.children" in str(exc)):  # not a refusal of P itself
             raise InputError(
                 f"--parents: {parents} with the design's ga.children = {ga.children}: "
                 f"{exc}; give --children too (an even number at most {parents})") from None
         raise
+
+
+def _check_ga_only(optimizer: str, loaded: Any, **given: Any) -> None:
+    """Refuse the GA's breeding flags (``--parents``, ``--children``, ``--mating-range``)
+    under an optimizer that runs no GA, which would ignore them."""
+    runs_ga = optimizer == "ga" or (optimizer == "hybrid" and loaded.spec.hybrid.first == "ga")
+    flags = [f"--{name.replace('_', '-')}" for name, value in given.items() if value is not None]
+    if flags and not runs_ga:
+        which = (f"--optimizer {optimizer}" if optimizer != "hybrid"
+                 else "--optimizer hybrid with hybrid.first = 'cma'")
+        raise InputError(f"{flags[0]}: sets how the GA breeds, and {which} runs no GA; "
+                         "drop it, or use --optimizer ga")
 
 
 def _checkpoint_generation(path: Path) -> int | None:
