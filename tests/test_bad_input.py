@@ -217,7 +217,14 @@ CASES = [
     (SIM + ["--set", "bed.pattern=star"], "bed.pattern"),
     (SIM + ["--set", "bed.pixel_mask=[[1]]"], "bed.pixel_mask"),
     (SIM + ["--set", "bed.pixel_mask=[[true]]"], "bed.pixel_mask"),
-    (SIM + ["--set", "arm.rates[7]=1"], "out of range"),
+    (SIM + ["--set", "arm.rates[7]=1"], "arm.rates[7]: index 7 is out of range (arm.rates "
+     "has 3 entries)"),
+    (SIM + ["--set", "arm.rates[0][0]=1"], "arm.rates[0][0]: arm.rates[0] is a single value, "
+     "not a list to index"),
+    (SIM + ["--set", "numerics.dt=1979-05-27"], "must be a number (got the date 1979-05-27)"),
+    (SIM + ["--set", "numerics.dt=07:32:00"], "(got the time 07:32:00)"),
+    (SIM + ["--scheme", "seed", "--set", "numerics.scheme=rk4"], "--scheme: numerics.scheme "
+     "is given by --set too; give one of them"),
     (SIM + ["--set", "arm.rates[x]=1"], "an index must be a whole number >= 0"),
     (SIM + ["--set", "arm.rates[-1]=1"], "an index must be a whole number >= 0"),
     (SIM + ["--set", "robot.rates=1"], "unknown section"),

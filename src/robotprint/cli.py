@@ -41,6 +41,7 @@ from robotprint.scenario import (
     check_memory,
     design_names,
     load_scenario,
+    parse_override,
     preset_names,
 )
 
@@ -268,6 +269,10 @@ def simulate(
     try:
         sc = load_scenario(scenario, overrides or [])
         if scheme is not None:
+            if any(parse_override(o)[0].replace(" ", "") == "numerics.scheme"
+                   for o in overrides or []):
+                raise InputError("--scheme: numerics.scheme is given by --set too; give one "
+                                 "of them")
             sc = sc.with_overrides({"numerics.scheme": scheme})
         exports = set(export or [])
         if not exports <= set(EXPORTS):

@@ -12,6 +12,7 @@ produce a scenario that a file could not.
 
 from __future__ import annotations
 
+import datetime
 import difflib
 import math
 import os
@@ -978,7 +979,12 @@ def _number(value: Any) -> str:
 
 
 def _shown(value: Any) -> str:
-    text = repr(value)
+    if isinstance(value, datetime.date | datetime.time):  # TOML's dates and times
+        kind = ("date and time" if isinstance(value, datetime.datetime)
+                else "date" if isinstance(value, datetime.date) else "time")
+        text = f"the {kind} {value.isoformat()}"
+    else:
+        text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
@@ -1155,8 +1161,12 @@ def set_path(data: dict[str, Any], key: str, value: Any) -> None:
     for pos, token in enumerate(tokens):
         last = pos == len(tokens) - 1
         if isinstance(token, int):
-            if not isinstance(target, list) or not -len(target) <= token < len(target):
-                raise InputError(f"{key}: index {token} is out of range")
+            if not isinstance(target, list):
+                raise InputError(f"{key}: {_joined(tokens[:pos])} is a single value, not a "
+                                 "list to index")
+            if not -len(target) <= token < len(target):
+                raise InputError(f"{key}: index {token} is out of range "
+                                 f"({_joined(tokens[:pos])} has {len(target)} entries)")
             if last:
                 target[token] = value
             else:
