@@ -221,6 +221,7 @@ CASES = [
      "has 3 entries)"),
     (SIM + ["--set", "arm.rates[0][0]=1"], "arm.rates[0][0]: arm.rates[0] is a single value, "
      "not a list to index"),
+    (SIM + ["--set", "arm[0]=1"], "arm[0]: arm is a table, not a list to index"),
     (SIM + ["--set", "numerics.dt=1979-05-27"], "must be a number (got the date 1979-05-27)"),
     (SIM + ["--set", "numerics.dt=07:32:00"], "(got the time 07:32:00)"),
     (SIM + ["--scheme", "seed", "--set", "numerics.scheme=rk4"], "--scheme: numerics.scheme "
@@ -409,6 +410,10 @@ def test_too_few_parents_is_not_told_to_give_children(workdir, monkeypatch, caps
     ga.children that P cannot hold, which asked for "an even number at most 1"."""
     code, _, err = run_cli(OPT + ["--population", "2", "--parents", "1"], monkeypatch, capsys)
     assert code == 2 and "ga.parents: must be at least 2 (got 1)" in err
+    assert "--children" not in err, err
+    # nor is a population that P and the design's 10 children outgrow (S = 100)
+    code, _, err = run_cli(OPT + ["--parents", "96"], monkeypatch, capsys)
+    assert code == 2 and "ga.population: must be at least ga.parents + ga.children" in err
     assert "--children" not in err, err
 
 

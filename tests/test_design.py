@@ -572,7 +572,8 @@ def test_a_target_of_another_size_than_the_printers_is_named_in_a_warning():
         f"Pi = {result.cost:.3g}", "Pi = 0.6")
 
 
-def test_a_best_design_whose_heat_cannot_be_followed_is_named_in_a_warning(tmp_path):
+def test_a_best_design_whose_heat_cannot_be_followed_is_named_in_a_warning(tmp_path,
+                                                                          monkeypatch):
     """The search leaves temperatures out; a best design whose droplets, charged by 0.047
     C pixels, fly at tens of km/s and heat by drag beyond following lands in the search
     but fails in simulate, and is named; the worked example's own design is not."""
@@ -606,6 +607,14 @@ model = "full"
                     design.scenario.arm.rates[2], design.scenario.extrusion.velocity[1],
                     design.scenario.bed.pixel_charge])
     assert heat_warning(problem, own, problem.outcome(own).status) == ""
+
+    def short_of_memory(*args, **kwargs):
+        raise MemoryError("no room for the heated run")
+
+    monkeypatch.setattr("robotprint.forward.simulate", short_of_memory)  # the result stays
+    assert heat_warning(problem, own, problem.outcome(own).status) == (
+        "the best design could not be run with its heat model on, to check it: no room for "
+        "the heated run")
 
 
 def test_a_target_written_with_z_up_is_named_in_a_warning():

@@ -254,9 +254,20 @@ def test_process_workers_end_when_the_main_process_is_killed(tmp_path):
     proc.kill()
     proc.wait()
     deadline = time.time() + 30
-    while time.time() < deadline and any(os.path.exists(f"/proc/{w}") for w in workers):
+    while time.time() < deadline and any(_running(w) for w in workers):
         time.sleep(0.1)
-    alive = [w for w in workers if os.path.exists(f"/proc/{w}")]
+    alive = [w for w in workers if _running(w)]
     for w in alive:
         os.kill(w, signal.SIGKILL)
     assert not alive, f"{len(alive)} of {len(workers)} worker processes outlived the run"
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` is a live process of Python's multiprocessing (not a zombie, which
+    a container whose first process reaps no orphans keeps, nor a reused number)."""
+    try:
+        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+        command = open(f"/proc/{pid}/cmdline", "rb").read()
+    except OSError:
+        return False
+    return state != "Z" and b"multiprocessing" in command

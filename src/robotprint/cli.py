@@ -530,11 +530,11 @@ def optimize(
             what = "generation" if optimizer == "ga" else "stage or start"
             return (f"optimize stopped before its first {what} ended; nothing to resume, "
                     f"run it again: {afresh}")
-        command = command_line()
-        if "--resume" not in command.split():
-            command += " --resume"
-        command = command.replace(" --force", "")
-        return f"optimize stopped; {checkpoint} holds {held}; continue with: {command}"
+        command = [w for w in shlex.split(command_line()) if w != "--force"]
+        if "--resume" not in command:
+            command.append("--resume")
+        return (f"optimize stopped; {checkpoint} holds {held}; continue with: "
+                f"{shlex.join(command)}")
 
     result = _work(task, folder, interrupted)
     typer.echo(f"best: {_best_values(result.design, loaded.space, out)}")
@@ -653,7 +653,7 @@ def _ga_settings(loaded: Any, population: int | None, parents: int | None,
     except InputError as exc:
         ga = loaded.spec.ga
         if (parents is not None and children is None and ga.children is not None
-                and "ga.children" in str(exc)):  # not a refusal of P itself
+                and "ga.children:" in str(exc)):  # not of P itself, nor of S
             raise InputError(
                 f"--parents: {parents} with the design's ga.children = {ga.children}: "
                 f"{exc}; give --children too (an even number at most {parents})") from None

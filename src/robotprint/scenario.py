@@ -1162,8 +1162,9 @@ def set_path(data: dict[str, Any], key: str, value: Any) -> None:
         last = pos == len(tokens) - 1
         if isinstance(token, int):
             if not isinstance(target, list):
-                raise InputError(f"{key}: {_joined(tokens[:pos])} is a single value, not a "
-                                 "list to index")
+                what = "a table" if isinstance(target, dict) else "a single value"
+                raise InputError(f"{key}: {_joined(tokens[:pos])} is {what}, not a list to "
+                                 "index")
             if not -len(target) <= token < len(target):
                 raise InputError(f"{key}: index {token} is out of range "
                                  f"({_joined(tokens[:pos])} has {len(target)} entries)")

@@ -447,7 +447,11 @@ def heat_warning(problem: FullModelProblem, best: np.ndarray, status: np.ndarray
     from robotprint.forward import simulate  # forward imports the design package
 
     case = problem.space.apply(problem.design.scenario, np.asarray(best, dtype=float))
-    heated = simulate(case, threads=problem.threads).status
+    try:
+        heated = simulate(case, threads=problem.threads).status
+    except Exception as exc:  # a check must not lose the search's result
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return f"the best design could not be run with its heat model on, to check it: {first}"
     lost = int(np.count_nonzero((np.asarray(status) == LANDED) & (heated == FAILED)))
     if lost == 0:
         return ""

@@ -104,7 +104,8 @@ def bed_temperatures(model: Model, theta: np.ndarray, elapsed: np.ndarray,
     """Temperature (n,) K of landed droplets after ``elapsed`` (n,) s on the bed.
 
     Classical RK4 on the on-bed heat balance, every droplet in the same number of steps,
-    the longest at most :data:`BED_STEP`.
+    the longest at most :data:`BED_STEP`; a droplet whose step leaves its temperature
+    unchanged to the bit takes no more (each would repeat it).
 
     Parameters
     ----------

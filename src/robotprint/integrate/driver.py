@@ -667,8 +667,9 @@ def bed_temperatures(theta, elapsed, steps, position, group, model, tab, out):
     Every droplet takes ``steps`` equal steps of the tableau on ``bed_rates``, all of them
     together, but a droplet whose step leaves its temperature unchanged, to the bit, is
     done: the heat balance does not depend on time, so each further step would repeat
-    that one. A droplet near the bed's temperature gets there within seconds, so a long
-    settling time costs no more than a short one, with the same bits.
+    that one. With conduction into the bed a droplet gets there within about 10 s, with
+    convection or radiation alone within minutes, so beyond that a longer settling time
+    costs nothing more, with the same bits.
 
     Parameters
     ----------
