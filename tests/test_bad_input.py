@@ -856,9 +856,12 @@ def test_best_json_is_valid_json_when_no_design_can_be_scored(tmp_path, optimize
 
 
 #: A child that runs the command line with Ctrl-C arriving as the optimizer starts (the
-#: interrupt ends the process with os._exit, so it cannot be caught in this one).
+#: interrupt ends the process with os._exit, so it cannot be caught in this one). Python
+#: leaves SIGINT ignored where it started ignored (a shell's background job), so the
+#: child sets Python's own handler first.
 _CTRL_C_AT_START = """
 import os, signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import robotprint.design.optimize
 from robotprint import cli
 
