@@ -877,7 +877,7 @@ cli.main()
 
 @pytest.mark.parametrize("optimizer", ["ga", "cma"])
 def test_a_run_interrupted_before_its_first_checkpoint_names_the_command_to_rerun(
-        workdir, monkeypatch, capsys, optimizer):
+        workdir, optimizer):
     """Ctrl-C before a first generation (or under an optimizer that keeps no checkpoint)
     left a folder where both next steps were refused: --resume (no checkpoint) and a
     plain rerun (an earlier run's manifest). The line now gives the command that runs
@@ -893,11 +893,16 @@ def test_a_run_interrupted_before_its_first_checkpoint_names_the_command_to_reru
     line = child.stderr.strip().splitlines()[-1]
     again = shlex.split(line.split("run it again: ")[1])
     assert again[0] == "robotprint" and again[1:] == [*args, "--force"], line
+    # in children too: a run's identity holds the registered laws, which other tests
+    # here add to this process
     if optimizer == "ga":
-        code, _, err = run_cli([*args, "--resume"], monkeypatch, capsys)
-        assert code == 2 and "run with --force instead to start afresh" in err, err
-    code, _, err = run_cli(again[1:], monkeypatch, capsys)
-    assert code == 0, err
+        resumed = subprocess.run([sys.executable, "-m", "robotprint", *args, "--resume"],
+                                 cwd=workdir, capture_output=True, text=True, timeout=300)
+        assert resumed.returncode == 2, resumed.stderr
+        assert "run with --force instead to start afresh" in resumed.stderr, resumed.stderr
+    rerun = subprocess.run([sys.executable, "-m", "robotprint", *again[1:]], cwd=workdir,
+                           capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
 
 
 def test_interrupt_during_validation_says_so(monkeypatch, capsys):
