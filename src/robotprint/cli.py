@@ -520,8 +520,8 @@ def optimize(
                    scheduler=dask_scheduler, target_meta=meta)
 
     def interrupted() -> str:
-        words = [w for w in shlex.split(command_line()) if w not in ("--resume", "--force")]
-        afresh = shlex.join([*words, "--force"])  # the folder now holds this run's manifest
+        typed = [w for w in shlex.split(command_line()) if w not in ("--resume", "--force")]
+        afresh = shlex.join([*typed, "--force"])  # the folder now holds this run's manifest
         if optimizer not in RESUMABLE:
             return (f"optimize ({optimizer}) stopped; it keeps no checkpoint, run it again: "
                     f"{afresh}")
@@ -530,11 +530,8 @@ def optimize(
             what = "generation" if optimizer == "ga" else "stage or start"
             return (f"optimize stopped before its first {what} ended; nothing to resume, "
                     f"run it again: {afresh}")
-        command = [w for w in shlex.split(command_line()) if w != "--force"]
-        if "--resume" not in command:
-            command.append("--resume")
         return (f"optimize stopped; {checkpoint} holds {held}; continue with: "
-                f"{shlex.join(command)}")
+                f"{shlex.join([*typed, '--resume'])}")
 
     result = _work(task, folder, interrupted)
     typer.echo(f"best: {_best_values(result.design, loaded.space, out)}")
